@@ -5,7 +5,13 @@ import numpy as np
 import pytest
 
 from hwm_sim.apps.diagnosis import effects as effects_mod
-from hwm_sim.apps.diagnosis.effects import EffectError, build_variant, load_effects, variant_transforms
+from hwm_sim.apps.diagnosis.effects import (
+    EffectError,
+    build_variant,
+    load_effects,
+    variant_sensors,
+    variant_transforms,
+)
 from hwm_sim.apps.diagnosis.effects.builtin import BUILTIN, Recalibration
 from hwm_sim.apps.diagnosis.features import run_features, windows_for
 from hwm_sim.apps.validation import ideal_sensors
@@ -22,7 +28,7 @@ PROFILE = Programme([{"ramp_to_rpm": 611, "duration_s": 2.0}, {"hold_rpm": 611, 
 
 
 def _features(parts, profile=PROFILE, duration_s=4.5):
-    cfg = ideal_sensors(CFG)
+    cfg = ideal_sensors(variant_sensors(CFG, parts))
     model = build_variant(cfg, parts)
     truth = Simulator(model, profile, cfg.simulation.step_s, 1000.0).run(duration_s, chunk_s=1e9)
     rig = RigSensorModel(cfg, truth.element_names, truth.element_rest_force, run_info_for(cfg, "t", 64.0), 1000.0,
@@ -103,6 +109,61 @@ def test_sensor_gain_and_lowpass_act_on_their_sensor_only(nominal):
     expected = 1 / np.sqrt(1 + (w * 0.005) ** 2)
     assert _amp(f, "spring_right") / _amp(nominal, "spring_right") == pytest.approx(expected, rel=0.01)
     assert _amp(f, "accel1_x") == pytest.approx(_amp(nominal, "accel1_x"), rel=1e-9)
+
+
+def _complex(f, channel):
+    regime = next(k[0] for k in f if k[0].startswith("steady"))
+    return f[(regime, channel, "order1_re")] + 1j * f[(regime, channel, "order1_im")]
+
+
+def _recalibrated(**values):
+    recal = Recalibration()
+    return [(recal, {**recal.null_params(), **values})]
+
+
+def test_the_recalibration_turns_an_accelerometer_and_the_lvdts_about_z(nominal):
+    f = _features(_recalibrated(accel_1_tilt_z_rad=0.05, accel_2_gain=1.05))
+    x, y = _complex(nominal, "accel1_x"), _complex(nominal, "accel1_y")
+    assert _complex(f, "accel1_x") == pytest.approx(np.cos(0.05) * x - np.sin(0.05) * y, rel=1e-6)
+    assert _complex(f, "accel1_y") == pytest.approx(np.sin(0.05) * x + np.cos(0.05) * y, rel=1e-6)
+    assert _complex(f, "accel2_y") == pytest.approx(1.05 * _complex(nominal, "accel2_y"), rel=1e-6)
+    assert _complex(f, "accel3_x") == pytest.approx(_complex(nominal, "accel3_x"), rel=1e-9)
+    # the LVDT-x 1x is the phase reference of every feature, so only amplitudes are compared
+    g = _features(_recalibrated(lvdt_tilt_rad=0.04))
+    lx, ly = (np.hypot(_amp(nominal, c), 0) for c in ("x", "y"))
+    assert _amp(g, "y") != pytest.approx(ly, rel=1e-3)
+    assert _amp(g, "x") ** 2 + _amp(g, "y") ** 2 == pytest.approx(lx ** 2 + ly ** 2, rel=0.02)
+
+
+def test_the_recalibration_moves_the_accelerometer_corner(nominal):
+    shift = 1.0
+    parts = _recalibrated(accel_highpass_shift_hz=shift)
+    assert variant_sensors(CFG, parts).sensors.accel_highpass_hz == CFG.sensors.accel_highpass_hz + shift
+    f = _features(parts)
+    rate, fc = 1000.0, CFG.sensors.accel_highpass_hz
+    z = np.exp(1j * 611 * RPM / rate)
+
+    def highpass(corner):
+        # the DAQ's first-order AC coupling y[n] = a (y[n-1] + x[n] - x[n-1]) at the 1x
+        a = 1.0 / (1.0 + 2.0 * np.pi * corner / rate)
+        return a * (1 - 1 / z) / (1 - a / z)
+
+    # the higher corner leads in phase and passes a little less
+    expected = highpass(fc + shift) / highpass(fc)
+    turn = _complex(f, "accel3_y") / _complex(nominal, "accel3_y")
+    assert np.angle(turn) == pytest.approx(np.angle(expected), rel=0.05)
+    assert abs(turn) == pytest.approx(abs(expected), abs=1e-3)
+    assert _amp(f, "spring_right") == pytest.approx(_amp(nominal, "spring_right"), rel=1e-9)
+
+
+def test_the_docs_table_lists_every_effect_with_its_ranges():
+    from pathlib import Path
+    docs = (Path(__file__).resolve().parents[1] / "docs" / "diagnosis.md").read_text()
+    rows = {line.split("|")[1].strip(" `"): line for line in docs.splitlines() if line.startswith("| `")}
+    for effect in [*load_effects().values(), Recalibration()]:
+        for p in effect.describe()["params"]:
+            assert f"`{p['name']}` [{p['lo']:g}, {p['hi']:g}] ({p['null']:g}) {p['unit']}" in rows[effect.id], \
+                (effect.id, p["name"])
 
 
 def test_more_viscous_damping_raises_the_damper_force(nominal):

@@ -9,9 +9,10 @@
 3. Recalibration baseline: the nominal parameters alone fitted on the fit runs.
 4. Every candidate fitted with the baseline on the fit runs, scored on the validation runs.
    Significant when, after a Holm correction over the candidates, both the fit-run and the
-   validation improvement over the baseline pass an F test, and the validation gap shrinks
-   by at least ``MIN_GAIN`` beyond the baseline's.  An effect whose fitted parameters sit at
-   their null is never named.  Candidates whose validation fit cannot be told from the
+   validation improvement over the baseline pass an F test, the validation gap shrinks
+   by at least ``MIN_GAIN`` beyond the baseline's, and the fit-run gain beats what the
+   candidate gains on model form alone (:meth:`Diagnosis._model_form_gain`).  An effect whose
+   fitted parameters sit at their null is never named.  Candidates whose validation fit cannot be told from the
    best's (F test at ``AMBIGUITY_P``) are reported together as ambiguous.
 5. Forward selection: only while the chosen effect leaves a validation residual beyond noise
    plus tolerance, the ``SECOND_EFFECT_TRIES`` next candidates are tried on top of it and
@@ -28,6 +29,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.optimize import lsq_linear
 from scipy.stats import f as f_dist
 
 from hwm_sim.apps.diagnosis.effects import EffectError
@@ -35,7 +37,7 @@ from hwm_sim.apps.diagnosis.effects.builtin import Recalibration
 from hwm_sim.apps.diagnosis.features import pooled_floor
 from hwm_sim.apps.diagnosis.fit import Fit, Spec, Target, evaluate, fit, probe_start
 from hwm_sim.apps.diagnosis.replay import Replayer
-from hwm_sim.apps.diagnosis.tolerance import MEMBERS, Tolerance, ensemble, statistic
+from hwm_sim.apps.diagnosis.tolerance import MEMBERS, SEED, Tolerance, ensemble, statistic
 from hwm_sim.apps.errors import UsageError
 from hwm_sim.core.batch import run_batch
 
@@ -157,6 +159,8 @@ class Candidate:
     val_gap: float
     gain: float                      # 1 - validation gap / the reference model's
     at_null: bool
+    fit_gain: float                  # 1 - fit-run gap / the reference model's
+    model_form_gain: float           # the largest fit-run gain on a model-form member alone
     p_adjusted: float = 1.0
     significant: bool = False
 
@@ -310,14 +314,46 @@ class Diagnosis:
         return Candidate(effects, f, p_extra, r_val,
                          p_fit=_f_pvalue(ref_fit.chi2, f.chi2, p_extra, f.n - len(f.x)),
                          p_val=_f_pvalue(chi2_v0, chi2_v, p_extra, len(r_val)), val_gap=gap(r_val),
-                         gain=1.0 - gap(r_val) / max(gap(ref_val), 1e-300), at_null=at_null)
+                         gain=1.0 - gap(r_val) / max(gap(ref_val), 1e-300), at_null=at_null,
+                         fit_gain=1.0 - math.sqrt(f.chi2 / max(ref_fit.chi2, 1e-300)),
+                         model_form_gain=self._model_form_gain(f, len(f.x) - len(own)))
+
+    def _model_form_gain(self, f: Fit, n_ref: int) -> float:
+        """The largest fit-run gain the last effect of ``f`` achieves when the data are one
+        tolerance-ensemble member (its deviation from the nominal replay plus a draw of the
+        noise) instead of the rig's: the gap of the reference model (``f``'s first ``n_ref``
+        parameters) against that of the whole, each a bounded linear least-squares fit through
+        ``f``'s Jacobian, parameters moving from their null within their range.  A wrong effect
+        soaks up a share of any model-form residual; the F tests, which take the residual
+        for independent noise, cannot tell that share from a real effect, this can."""
+        t = self.t_fit
+        if f.jac is None or f.jac.shape != (len(t.keys), len(f.x)) or n_ref >= len(f.x):
+            return 0.0
+        params = [q for _, q in f.spec.params()]
+        span = np.array([q.hi - q.lo for q in params])
+        lo = np.array([q.lo - q.null for q in params]) / span
+        hi = np.array([q.hi - q.null for q in params]) / span
+        jac = f.jac * span[None, :]
+        zeros = np.zeros(self.tolerance.members)
+        dev = np.stack([self.tolerance.deviations.get(k, zeros) for k in t.keys], axis=1)
+        rng = np.random.default_rng(SEED)
+        best = 0.0
+        for d in dev:
+            r = (d + t.noise * rng.standard_normal(len(t.keys))) / t.sigma
+            ref = lsq_linear(jac[:, :n_ref], -r, bounds=(lo[:n_ref], hi[:n_ref])) if n_ref else None
+            chi2_ref = float(np.sum((r + jac[:, :n_ref] @ ref.x) ** 2)) if ref is not None else float(r @ r)
+            whole = lsq_linear(jac, -r, bounds=(lo, hi))
+            chi2 = float(np.sum((r + jac @ whole.x) ** 2))
+            best = max(best, 1.0 - math.sqrt(chi2 / max(chi2_ref, 1e-300)))
+        return best
 
     @staticmethod
     def _judge(scored: list[Candidate]) -> None:
         adjusted = holm([s.p for s in scored]) if scored else []
         for s, p in zip(scored, adjusted):
             s.p_adjusted = p
-            s.significant = bool(p < ALPHA and s.gain >= MIN_GAIN and not s.at_null)
+            s.significant = bool(p < ALPHA and s.gain >= MIN_GAIN and not s.at_null
+                                 and s.fit_gain > s.model_form_gain)
 
     def _polish(self, scored: list[Candidate], ref_fit: Fit, ref_val: np.ndarray) -> list[Candidate]:
         """Refit the leading candidates (by validation gap) from where screening left them."""
@@ -382,7 +418,8 @@ class Diagnosis:
         scored = self._polish(scored, recal_fit, recal_val)
         ranked = sorted(scored, key=lambda s: s.val_gap)
         for s in ranked:
-            self.log(f"  {s.name:<22} validation gap {s.val_gap:.3g}  p {s.p_adjusted:.2g}"
+            self.log(f"  {s.name:<22} validation gap {s.val_gap:.3g}  p {s.p_adjusted:.2g}  fit-run gain "
+                     f"{s.fit_gain:.2f} (model form alone {s.model_form_gain:.2f})"
                      f"{'  significant' if s.significant else ''}{'  (at its null)' if s.at_null else ''}")
         val_threshold = self.val_threshold = self.tolerance.threshold(self.t_val)
         selected, ambiguous, second_ambiguous, second = [], [], [], []
@@ -499,6 +536,7 @@ class Diagnosis:
         self._judge(scored)
         scored = self._polish(scored, base_fit, best.r_val)
         for s in scored:
-            self.log(f"  + {'+'.join(s.effects):<28} validation gap {s.val_gap:.3g}  p {s.p_adjusted:.2g}"
+            self.log(f"  + {'+'.join(s.effects):<28} validation gap {s.val_gap:.3g}  p {s.p_adjusted:.2g}  fit-run "
+                     f"gain {s.fit_gain:.2f} (model form alone {s.model_form_gain:.2f})"
                      f"{'  significant' if s.significant else ''}")
         return scored

@@ -26,7 +26,7 @@ def calibrated_config(cfg: MachineConfig, parts) -> tuple[MachineConfig, list[st
             continue
         if over:
             cfg = cfg.with_overrides(over)
-        sensor = [q for q in moved if q.sensor]
+        sensor = [q for q in moved if q.sensor and q.name not in effect.expressed_sensor_params]
         if sensor:
             missing.append(f"{effect.id} sensor calibration (" +
                            ", ".join(f"{q.name}={p[q.name]:.4g}" for q in sensor) + ")")

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import lfilter
 
-from hwm_sim.apps.diagnosis.effects import Effect
+from hwm_sim.apps.diagnosis.effects import Effect, small_rotation
 from hwm_sim.core.layout import DAMPER, DAMPER_C0, DAMPER_C1, DAMPER_C2, DAMPER_C3, DAMPER_SIGN_REG, SPRING, SPRING_K
 
 
@@ -39,20 +39,11 @@ class Sizes:
     lvdt_tilt_rad: float             # rotation of the LVDT pair's axes about z
 
 
-# the diagnosis' declared tolerance: the lab's part and mounting tolerances (a few mm, a few %,
-# a few degrees), not fitted to any data set
+# the diagnosis' declared tolerance: the lab's part tolerances (a few mm, a few %), not fitted to
+# any data set.  The sensors' mounting orientations and AC-coupling corner are not in it: the
+# recalibration fits them (:class:`~.effects.builtin.Recalibration`), so they are no part of the gap
 TOLERANCE = Sizes("normal", point_m=0.002, law_rel=0.05, vreg_factor=(0.5, 3.0), inertia_products_rel=0.03,
-                  accel_tilt_rad=0.035, accel_corner_hz=0.5, loadcell_crosstalk=0.01, lvdt_tilt_rad=0.017)
-
-
-def _rotation(angles: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a small rotation vector (Rodrigues)."""
-    theta = float(np.linalg.norm(angles))
-    if theta == 0.0:
-        return np.eye(3)
-    k = angles / theta
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + np.sin(theta) * K + (1 - np.cos(theta)) * K @ K
+                  accel_tilt_rad=0.0, accel_corner_hz=0.0, loadcell_crosstalk=0.01, lvdt_tilt_rad=0.0)
 
 
 class ModelForm(Effect):
@@ -94,10 +85,10 @@ class ModelForm(Effect):
 
     def sensor_transforms(self, p, rate_hz):
         s, rng = self.sizes, self._rng(1)
-        tilts = np.stack([_rotation(self._draw(rng, s.accel_tilt_rad, 3)) for _ in range(4)])
+        tilts = np.stack([small_rotation(self._draw(rng, s.accel_tilt_rad, 3)) for _ in range(4)])
         corner = float(rng.uniform(0.0, s.accel_corner_hz))
         lc_mix = self._draw(rng, s.loadcell_crosstalk, (16, 16))
-        lvdt = _rotation(np.array([0.0, 0.0, float(self._draw(rng, s.lvdt_tilt_rad, 1)[0])]))[:2, :2]
+        lvdt = small_rotation(np.array([0.0, 0.0, float(self._draw(rng, s.lvdt_tilt_rad, 1)[0])]))[:2, :2]
 
         def apply(rig):
             accel = np.einsum("aij,naj->nai", tilts[:rig.accel.shape[1]], rig.accel)

@@ -11,22 +11,28 @@ from __future__ import annotations
 
 import threading
 from collections import OrderedDict
-from dataclasses import replace
 
 import numpy as np
 
 from hwm_sim.apps.diagnosis.dataset import Run
-from hwm_sim.apps.diagnosis.effects import build_variant, variant_transforms
+from hwm_sim.apps.diagnosis.effects import build_variant, variant_sensors, variant_transforms
 from hwm_sim.core.assembly import RunPlan, assemble_run
 from hwm_sim.core.model import Model
 from hwm_sim.core.samples import RigSamples, TruthSamples
 from hwm_sim.core.sensors import ideal_sensors
 
 CACHE_RUNS = 48
+# readings before the effects' transforms (a few MB each)
+CACHE_READINGS = 16
 
 
 def model_key(parts) -> tuple:
     return tuple((e.id, tuple(p[q.name] for q in e.params if not q.sensor)) for e, p in parts)
+
+
+def sensor_key(cfg, parts) -> str:
+    """What the variant changes in the sensor chain's config (empty for most variants)."""
+    return repr([e.sensor_overrides(cfg, p) for e, p in parts])
 
 
 class Replayer:
@@ -34,7 +40,7 @@ class Replayer:
         self.model_name = model_name
         self._cache: OrderedDict = OrderedDict()
         self._lock = threading.Lock()
-        self._ideal: dict[str, object] = {}
+        self._raw: OrderedDict = OrderedDict()
         self.simulations = 0
 
     def __getstate__(self):
@@ -44,7 +50,8 @@ class Replayer:
     def __setstate__(self, state):
         self.__init__(state["model_name"])
 
-    def _plan(self, run: Run, model) -> RunPlan:
+    def plan(self, run: Run, model) -> RunPlan:
+        """The replay plan of ``run`` with ``model``."""
         return RunPlan(run.profile, run_id=run.run_id, model=model, rate_hz=run.rate_hz, run_info=run.run_info)
 
     def simulated(self, run: Run, parts) -> tuple[Model, TruthSamples]:
@@ -54,7 +61,7 @@ class Replayer:
             if key in self._cache:
                 self._cache.move_to_end(key)
                 return self._cache[key]
-        plan = self._plan(run, build_variant(run.cfg, parts, self.model_name))
+        plan = self.plan(run, build_variant(run.cfg, parts, self.model_name))
         assembled = assemble_run(run.cfg, plan)
         result = assembled.model, assembled.simulator.run(run.duration_s, chunk_s=1e9)
         with self._lock:
@@ -68,12 +75,24 @@ class Replayer:
         return self.simulated(run, parts)[1]
 
     def rig(self, run: Run, parts) -> RigSamples:
+        """The variant's readings: the sensor chain's scans of its truth (cached: a fit's
+        sensor-only parameters change only the transforms), then the effects' transforms."""
         model, truth = self.simulated(run, parts)
-        ideal = self._ideal.get(run.run_id)
-        if ideal is None:
-            ideal = self._ideal[run.run_id] = ideal_sensors(run.cfg)
-        plan = replace(self._plan(run, model), transforms=variant_transforms(parts, run.rate_hz))
-        return assemble_run(ideal, plan).sensors.process(truth)
+        key = (run.run_id, model_key(parts), sensor_key(run.cfg, parts))
+        with self._lock:
+            raw = self._raw.get(key)
+            if raw is not None:
+                self._raw.move_to_end(key)
+        if raw is None:
+            ideal = ideal_sensors(variant_sensors(run.cfg, parts))
+            raw = assemble_run(ideal, self.plan(run, model)).sensors.process(truth)
+            with self._lock:
+                self._raw[key] = raw
+                while len(self._raw) > CACHE_READINGS:
+                    self._raw.popitem(last=False)
+        for transform in variant_transforms(parts, run.rate_hz):
+            raw = transform(raw)
+        return raw
 
     def features(self, run: Run, parts) -> dict:
         """Features of the replay; none when the variant's simulation diverged (a parameter

@@ -88,9 +88,11 @@ def build_report(res, loaded, effects: dict, dataset: str, config: str, calibrat
             "shrink": 1.0 - s.val_gap / res.nominal_val_gap if res.nominal_val_gap else math.nan,
             "gain_over_recalibration": s.gain, "significant": s.significant, "at_null": s.at_null,
             "p_value": s.p_adjusted, "p_train": s.p_fit, "p_heldout": s.p_val,
+            "fit_gain": s.fit_gain, "model_form_gain": s.model_form_gain,
         })
     second = [{"effects": list(s.effects), "heldout_gap": s.val_gap, "significant": s.significant,
-               "p_value": s.p_adjusted, "gain_over_first": s.gain} for s in res.second]
+               "p_value": s.p_adjusted, "gain_over_first": s.gain, "fit_gain": s.fit_gain,
+               "model_form_gain": s.model_form_gain} for s in res.second]
     recal_params, recal_errs = _params(res.recal_fit, "recalibration")
     nominal_entries = _map_entries(res.map_target, res.nominal_map)
     t = res.test_target
@@ -222,19 +224,21 @@ def report_md(rep: dict, plots: list[str]) -> str:
             "; not expressible in a config (replay only): " + "; ".join(cal["not_expressed"])
             if cal["not_expressed"] else "") + "."]
     lines += ["", "## Candidates (fitted on the fit runs with the recalibration, scored on the validation runs)", "",
-              "| effect | validation tolerance gap (16-84 %) | gain over recalibration | p (Holm) | significant "
-              "| params |",
-              "|---|---:|---:|---:|---|---|"]
+              "| effect | validation tolerance gap (16-84 %) | gain over recalibration | fit-run gain "
+              "(model form alone) | p (Holm) | significant | params |",
+              "|---|---:|---:|---:|---:|---|---|"]
     for c in rep["candidates"]:
         lo, hi = c["heldout_gap_band"]
         lines.append(f"| {c['effect']} | {_fmt(c['heldout_gap'])} ({_fmt(lo)}-{_fmt(hi)}) | "
-                     f"{_fmt(c['gain_over_recalibration'])} | {c['p_value']:.2g} | "
+                     f"{_fmt(c['gain_over_recalibration'])} | {_fmt(c['fit_gain'])} ({_fmt(c['model_form_gain'])}) | "
+                     f"{c['p_value']:.2g} | "
                      f"{'yes' if c['significant'] else ('no (at its null)' if c['at_null'] else 'no')} | "
                      + ", ".join(f"{k}={_fmt(x)}" for k, x in c["params"].items()) + " |")
     if rep["second_effect"]:
         lines += ["", "Second effect on top of the first:", ""]
         for s in rep["second_effect"]:
             lines.append(f"- {' + '.join(s['effects'])}: validation tolerance gap {_fmt(s['heldout_gap'])}, "
+                         f"fit-run gain {_fmt(s['fit_gain'])} (model form alone {_fmt(s['model_form_gain'])}), "
                          f"p {s['p_value']:.2g}{', significant' if s['significant'] else ''}")
     lines += ["", f"## Where: the nominal model's gap map (top 15 of {rep['localization_total']})", "",
               "| run | regime | channel | feature | gap | rig | sim |", "|---|---|---|---|---:|---:|---:|"]

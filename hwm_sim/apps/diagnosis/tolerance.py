@@ -23,7 +23,7 @@ import numpy as np
 
 from hwm_sim.apps.diagnosis.modelform import TOLERANCE, ModelForm, Sizes
 
-MEMBERS = 12
+MEMBERS = 24
 QUANTILE = 95.0
 SEED = 20_260_8
 

@@ -8,6 +8,9 @@ up to three hooks, applied in this order when a variant is built:
   and the rest pose through :func:`hwm_sim.core.model.build_model`);
 * :meth:`Effect.edit_model` - edits of a built :class:`~hwm_sim.core.model.Model` copy (points,
   rows, inertia, body); the variant is re-settled afterwards;
+* :meth:`Effect.sensor_overrides` - changes to the ``sensors`` section of the config that the
+  sensor chain reads (an accelerometer's AC-coupling corner): the replay rebuilds only the
+  sensor chain, not the simulation;
 * :meth:`Effect.sensor_transforms` - RigSamples -> RigSamples callables for the sensor chain
   (no re-simulation is needed when only these change).
 
@@ -18,6 +21,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from importlib.metadata import entry_points
+
+import numpy as np
 
 from hwm_sim.apps.errors import AppError
 from hwm_sim.core.config import MachineConfig
@@ -53,6 +58,8 @@ class Effect:
     id: str = ""
     meaning: str = ""
     params: tuple[Param, ...] = ()
+    # sensor parameters that :meth:`calibrated_overrides` does carry into a config
+    expressed_sensor_params: tuple[str, ...] = ()
 
     def null_params(self) -> dict[str, float]:
         return {p.name: p.null for p in self.params}
@@ -63,6 +70,10 @@ class Effect:
     def edit_model(self, model: Model, p: dict[str, float]) -> Model | None:
         """A changed copy of ``model``, or None when this effect leaves the model alone."""
         return None
+
+    def sensor_overrides(self, cfg: MachineConfig, p: dict[str, float]) -> dict:
+        """Overrides of the config's ``sensors`` section (only ``sensor`` parameters may drive them)."""
+        return {}
 
     def sensor_transforms(self, p: dict[str, float], rate_hz: float) -> list:
         return []
@@ -121,6 +132,27 @@ def build_variant(cfg: MachineConfig, parts, model_name: str | None = None) -> M
     return model.settle() if edited else model
 
 
+def small_rotation(angles) -> np.ndarray:
+    """Rotation matrix of the rotation vector ``angles`` (rad; Rodrigues): a sensor's mounting
+    orientation."""
+    angles = np.asarray(angles, float)
+    theta = float(np.linalg.norm(angles))
+    if theta == 0.0:
+        return np.eye(3)
+    k = angles / theta
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(theta) * K + (1 - np.cos(theta)) * K @ K
+
+
+def variant_sensors(cfg: MachineConfig, parts) -> MachineConfig:
+    """``cfg`` with every part's :meth:`Effect.sensor_overrides` applied (the sensor chain's config)."""
+    for effect, p in parts:
+        over = effect.sensor_overrides(cfg, p)
+        if over:
+            cfg = cfg.with_overrides(over)
+    return cfg
+
+
 def variant_transforms(parts, rate_hz: float) -> list:
     return [t for effect, p in parts for t in effect.sensor_transforms(p, rate_hz)]
 
@@ -132,5 +164,7 @@ __all__ = [
     "Param",
     "build_variant",
     "load_effects",
+    "small_rotation",
+    "variant_sensors",
     "variant_transforms",
 ]

@@ -11,7 +11,7 @@ import dataclasses
 import numpy as np
 from scipy.signal import lfilter
 
-from hwm_sim.apps.diagnosis.effects import Effect, EffectError, Param
+from hwm_sim.apps.diagnosis.effects import Effect, EffectError, Param, small_rotation
 from hwm_sim.core.layout import B_JDRUM, DAMPER, DAMPER_BUSHING_K, DAMPER_C1, DAMPER_C3, MAX_BUSHINGS, POS, TIE
 
 # below these compliances the stiff limit is taken as rigid: a stiffer spring would need a
@@ -255,14 +255,24 @@ class Recalibration(Effect):
     stock parts and of the sensors' calibration).  Every candidate is fitted together with
     it, and an effect is credited only with what this baseline alone cannot do."""
     id = "recalibration"
+    expressed_sensor_params = ("accel_highpass_shift_hz",)
     meaning = """Tuning of the nominal parameters only: suspended mass, spring stiffness, the
-    dampers' friction level (C0 and C2 scaled together) and the accelerometers' gains
-    (+-10 %, their spec is +-5 %)."""
+    dampers' friction level (C0 and C2 scaled together), and the calibration every lab's
+    sensors have: the accelerometers' gains (+-10 %, their spec is +-5 %) and mounting
+    orientations (a rotation vector each, +-0.1 rad about each axis) and AC-coupling corner
+    (one shift for all four, from the configured corner), and the LVDT pair's alignment (a
+    rotation about z, +-0.1 rad)."""
     params = (Param("mass_scale", 0.9, 1.1, 1.0, "-", 0.02, "factor on the suspended mass"),
               Param("stiffness_scale", 0.85, 1.15, 1.0, "-", 0.03, "factor on the spring stiffness"),
               Param("friction_scale", 0.75, 1.25, 1.0, "-", 0.05, "factor on the damper friction level"),
               *(Param(f"accel_{n}_gain", 0.9, 1.1, 1.0, "-", 0.05, f"gain of accelerometer {n}", sensor=True)
-                for n in "1234"))
+                for n in "1234"),
+              *(Param(f"accel_{n}_tilt_{a}_rad", -0.1, 0.1, 0.0, "rad", 0.03,
+                      f"mounting rotation of accelerometer {n} about {a}", sensor=True)
+                for n in "1234" for a in "xyz"),
+              Param("accel_highpass_shift_hz", -1.0, 2.0, 0.0, "Hz", 0.3,
+                    "shift of the accelerometers' AC-coupling corner (clipped at 0 Hz)", sensor=True),
+              Param("lvdt_tilt_rad", -0.1, 0.1, 0.0, "rad", 0.02, "rotation of the LVDT axes about z", sensor=True))
 
     def config_overrides(self, cfg, p):
         over = {}
@@ -275,15 +285,33 @@ class Recalibration(Effect):
             over["dampers"] = {"law": {"C0_N": law.C0_N * p["friction_scale"], "C2_N": law.C2_N * p["friction_scale"]}}
         return over
 
+    def sensor_overrides(self, cfg, p):
+        shift = p["accel_highpass_shift_hz"]
+        if shift == 0.0:
+            return {}
+        return {"sensors": {"accelerometer": {"highpass_hz": max(0.0, cfg.sensors.accel_highpass_hz + shift)}}}
+
     def calibrated_overrides(self, cfg, p):
-        # the accelerometer gains are the sensors' calibration, not the machine's: not in a config
-        return self.config_overrides(cfg, p)
+        # the corner is a key of the config; the accelerometer gains and orientations and the
+        # LVDT alignment are the sensors' calibration, which a machine config has no keys for
+        over = self.config_overrides(cfg, p)
+        over.update(self.sensor_overrides(cfg, p))
+        return over
 
     def sensor_transforms(self, p, rate_hz):
+        out = []
         gains = np.array([p[f"accel_{n}_gain"] for n in "1234"])
-        if np.all(gains == 1.0):
-            return []
-        return [lambda rig: dataclasses.replace(rig, accel=rig.accel * gains[None, :, None])]
+        tilts = np.array([[p[f"accel_{n}_tilt_{a}_rad"] for a in "xyz"] for n in "1234"])
+        if np.any(tilts != 0.0):
+            mounts = np.stack([small_rotation(t) for t in tilts]) * gains[:, None, None]
+            out.append(lambda rig: dataclasses.replace(
+                rig, accel=np.einsum("aij,naj->nai", mounts[:rig.accel.shape[1]], rig.accel)))
+        elif np.any(gains != 1.0):
+            out.append(lambda rig: dataclasses.replace(rig, accel=rig.accel * gains[None, :rig.accel.shape[1], None]))
+        if p["lvdt_tilt_rad"] != 0.0:
+            align = small_rotation([0.0, 0.0, p["lvdt_tilt_rad"]])[:2, :2]
+            out.append(lambda rig: dataclasses.replace(rig, lvdt=rig.lvdt @ align.T))
+        return out
 
 
 BUILTIN = (DrumGyroscopic, DoorGasket, CabinetCompliance, SpringNonlinearity, DamperDrift, UnbalanceDeviation,
