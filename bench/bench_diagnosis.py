@@ -31,10 +31,11 @@ import json, sys, time
 from pathlib import Path
 from hwm_sim.apps.diagnosis import diagnose
 jobs = None if sys.argv[3] == "none" else int(sys.argv[3])
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 rep = diagnose(Path(sys.argv[1]), Path(sys.argv[2]), jobs=jobs, log=lambda m: None)
 v = rep["verdict"]
-print(json.dumps({"seconds": time.perf_counter() - t0, "simulations": rep["cost"]["simulations"],
+print(json.dumps({"seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - c0,
+                  "simulations": rep["cost"]["simulations"],
                   "effects": v["effects"], "status": v.get("status"), "before": v["heldout_gap_before"],
                   "after": v["heldout_gap_after"]}))
 """
@@ -84,7 +85,8 @@ def main() -> None:
             for name, tree, proc in runs:
                 r = proc if isinstance(proc, dict) else finished(proc)
                 times[name].append(r["seconds"])
-                print(f"{name} ({tree}): {r['seconds']:.1f} s wall, {r['simulations']} simulations; found "
+                print(f"{name} ({tree}): {r['seconds']:.1f} s wall, {r['cpu_seconds']:.1f} CPU s (all threads), "
+                      f"{r['simulations']} simulations; found "
                       f"{r['effects'] or 'none'} ({r['status'] or 'no status'}), test gap {r['before']:.3g} -> "
                       f"{r['after']:.3g}", flush=True)
     print(f"machine: {default_workers()} cores (os.cpu_count {os.cpu_count()}), load average "

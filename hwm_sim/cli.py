@@ -139,18 +139,21 @@ def cmd_gap_benchmark(args) -> int:
     if args.resume and args.force:
         raise UsageError("--resume and --force contradict each other (--force wipes what --resume keeps)")
     tiers = _ids(args.tier) or list(TIERS)
+    if args.score_only and not all((out / t / "results.jsonl").exists() for t in tiers):
+        raise UsageError(f"--score-only: {out} has no <tier>/results.jsonl for every tier asked ({', '.join(tiers)}); "
+                         "run the benchmark first")
 
     def run(path: Path) -> dict:
         return run_benchmark(args.cases, args.seed, path, tiers, jobs=args.jobs or 1, config=args.config,
                              keep_data=args.keep_data, scheduler=args.scheduler,
-                             log=lambda msg: print(msg, flush=True), shown_out=out)
-    if args.resume and any((out / t / "results.jsonl").exists() for t in tiers):
+                             log=lambda msg: print(msg, flush=True), shown_out=out, score_only=args.score_only)
+    if (args.resume or args.score_only) and any((out / t / "results.jsonl").exists() for t in tiers):
         bench = run(out)            # --resume appends to the run it continues, in place
     else:
         # an interrupted run is kept (marked incomplete) so that --resume can continue it
         with StagedOutput(out, force=args.force, keep_partial=True, log=_log) as path:
             bench = run(path)
-    keys = ("cases", "top1_single_effect", "exact_set", "null_claim_rate", "spurious_second_rate",
+    keys = ("cases", "planned_cases", "top1_single_effect", "exact_set", "null_claim_rate", "spurious_second_rate",
             "median_test_shrink", "wrong_explained_rate", "parameter_coverage")
     for tier, b in bench.items():
         print(json.dumps({"tier": tier, **{k: b[k] for k in keys}}))
@@ -260,6 +263,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--resume", action="store_true",
                    help="continue an interrupted run in --out (its <tier>/results.jsonl) with the same --cases "
                         "and --seed")
+    b.add_argument("--score-only", action="store_true",
+                   help="score the cases an interrupted run in --out finished (same --cases and --seed), run no more")
     b.set_defaults(func=cmd_gap_benchmark)
 
     im = sub.add_parser("import", help="lab logs (CSV, NI TDMS) to contract bags, with a mapping file")

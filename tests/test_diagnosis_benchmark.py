@@ -121,6 +121,21 @@ def test_a_finished_run_is_resumed_without_redoing_a_case(tmp_path):
     assert json.loads((tmp_path / "clean" / "benchmark.json").read_text())["exact_set"] == 1.0
 
 
+def test_an_interrupted_run_is_scored_without_running_more(tmp_path, capsys):
+    from hwm_sim.cli import main
+
+    hidden = plan(5, 5, IDS)
+    (tmp_path / "clean").mkdir()
+    _write(tmp_path / "clean" / "results.jsonl", [_row(5, _result(i, h, h)) for i, h in enumerate(hidden[:2])])
+    assert main(["gap-benchmark", "--tier", "clean", "--cases", "5", "--seed", "5", "--out", str(tmp_path),
+                 "--score-only"]) == 0
+    bench = json.loads((tmp_path / "clean" / "benchmark.json").read_text())
+    assert (bench["cases"], bench["planned_cases"], bench["complete"]) == (2, 5, False)
+    assert (tmp_path / "clean" / "results.jsonl").read_text().count("\n") == 2
+    assert main(["gap-benchmark", "--tier", "nuisance", "--cases", "5", "--out", str(tmp_path), "--score-only"]) == 2
+    assert "--score-only" in capsys.readouterr().err
+
+
 def test_a_torn_last_line_is_dropped_and_a_foreign_file_refused(tmp_path):
     hidden = plan(3, 5, IDS)
     path = tmp_path / "results.jsonl"

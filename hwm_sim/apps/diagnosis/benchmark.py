@@ -344,10 +344,11 @@ def _mapper(jobs: int, scheduler: str | None):
 
 
 def run_tier(tier: str, cases: int, seed: int, out: Path, jobs: int = 1, config=None, keep_data: bool = False,
-             plots_for: int = 2, scheduler: str | None = None, log=print, shown_out: Path | None = None) -> dict:
+             plots_for: int = 2, scheduler: str | None = None, log=print, shown_out: Path | None = None,
+             score_only: bool = False) -> dict:
     """One tier of the benchmark into ``out`` (results.jsonl, benchmark.json); ``shown_out``: the
     folder the user named, for the command line recorded in benchmark.json (``out`` may be the
-    folder it is staged in)."""
+    folder it is staged in).  ``score_only``: score the cases already finished there, run none."""
     from hwm_sim.apps.diagnosis.effects import load_effects
 
     out.mkdir(parents=True, exist_ok=True)
@@ -357,11 +358,11 @@ def run_tier(tier: str, cases: int, seed: int, out: Path, jobs: int = 1, config=
     # a rerun with the same --cases/--seed/--out picks up where it stopped
     done_file = out / "results.jsonl"
     done = _finished_cases(done_file, seed, hidden, ids)
-    if done:
+    if done and not score_only:
         log(f"{tier}: {len(done)} case(s) already in {done_file}: resuming with the other {cases - len(done)}")
     jobs_list = [CaseJob(i, seed, h, tier, str(out), config, keep_data, i < plots_for,
                          [c for c in ids if c not in h] if tier == "out_of_library" and set(h) <= set(ids) else None)
-                 for i, h in enumerate(hidden) if i not in done]
+                 for i, h in enumerate(hidden) if i not in done and not score_only]
     t0 = time.perf_counter()
     results = list(done.values())
     owner, mapper = _mapper(jobs, scheduler)
@@ -377,7 +378,10 @@ def run_tier(tier: str, cases: int, seed: int, out: Path, jobs: int = 1, config=
     results.sort(key=lambda r: r.case)
     command = (f"hwm gap-benchmark --tier {tier} --cases {cases} --seed {seed} --out {(shown_out or out).parent} "
                f"--jobs {jobs}")
-    bench = {"tier": tier, "seed": seed, "command": command, **score(results, ids),
+    if len(results) < cases:
+        log(f"{tier}: scored {len(results)} of the {cases} planned cases (the run did not finish)")
+    bench = {"tier": tier, "seed": seed, "command": command, "planned_cases": cases,
+             "complete": len(results) == cases, **score(results, ids),
              "wall_seconds": time.perf_counter() - t0,
              "resumed_cases": len(done),
              "design": {"operating_points_rpm_kg_z": OPERATING_POINTS, "ramp_s": RAMP_S, "hold_s": HOLD_S,
@@ -394,10 +398,10 @@ def run_tier(tier: str, cases: int, seed: int, out: Path, jobs: int = 1, config=
 
 def run_benchmark(cases: int, seed: int, out: Path, tiers=TIERS, jobs: int = 1, config=None,
                   keep_data: bool = False, plots_for: int = 2, scheduler: str | None = None, log=print,
-                  shown_out: Path | None = None) -> dict:
+                  shown_out: Path | None = None, score_only: bool = False) -> dict:
     """Every tier in ``tiers``, each into ``out/<tier>/`` and scored on its own."""
     unknown = [t for t in tiers if t not in TIERS]
     if unknown:
         raise UsageError(f"--tier: unknown tier(s) {', '.join(unknown)}; tiers are {', '.join(TIERS)}")
     return {t: run_tier(t, cases, seed, out / t, jobs, config, keep_data, plots_for, scheduler, log,
-                        (shown_out or out) / t) for t in tiers}
+                        (shown_out or out) / t, score_only) for t in tiers}
