@@ -14,6 +14,7 @@ from hwm_sim.apps.args import config_from_args
 from hwm_sim.apps.errors import UsageError
 from hwm_sim.apps.studies.common import CABINETS
 from hwm_sim.apps.studies.control import DEFAULT_CONTROLLERS, control_study
+from hwm_sim.apps.studies.points import point_set
 from hwm_sim.apps.studies.suspension import dampers_study, layouts_study, springs_study
 from hwm_sim.core.arguments import DURATION_S, JOBS, SPEED_RPM, number
 from hwm_sim.core.config import ConfigError
@@ -71,6 +72,12 @@ def _study_kwargs(args) -> dict:
     if args.speeds:
         kwargs["speeds"] = _floats("--speeds", args.speeds, SPEED_RPM)
     if args.name == "control":
+        if args.points:
+            if args.speeds or args.unbalances:
+                raise UsageError("--points names the speeds and unbalances: give it without --speeds/--unbalances")
+            points = point_set(args.points)
+            kwargs.update(speeds=points.speeds_rpm, unbalances=points.unbalances_kg,
+                          points=f"{points.name} ({points.role}: {points.note})")
         if args.unbalances:
             kwargs["unbalances"] = _floats("--unbalances", args.unbalances, number(0.0, unit="kg"))
         if args.controllers:
@@ -78,7 +85,7 @@ def _study_kwargs(args) -> dict:
         if args.control_rate is not None:
             kwargs["control_rate_hz"] = args.control_rate
     else:
-        for flag in ("unbalances", "controllers", "control_rate"):
+        for flag in ("unbalances", "controllers", "control_rate", "points"):
             if getattr(args, flag) is not None:
                 raise UsageError(f"--{flag.replace('_', '-')} applies to `hwm study control` only")
     if "window_s" in kwargs and "duration_s" in kwargs and kwargs["window_s"] >= kwargs["duration_s"]:
@@ -100,6 +107,8 @@ def add_study_parser(sub) -> None:
     s.add_argument("--workers", type=JOBS, help="threads (default: all cores)")
     s.add_argument("--cabinet", help="rigid, compliant or rigid,compliant (default: both, side by side)")
     s.add_argument("--unbalances", help="control: comma-separated unbalance masses, kg (default 0.62,1.0)")
+    s.add_argument("--points", help="control: a named set of speeds x unbalances of config/control_points.yaml "
+                   "(e.g. study, heldout_fresh)")
     s.add_argument("--controllers", help=f"control: comma-separated (default {','.join(DEFAULT_CONTROLLERS)})")
     s.add_argument("--control-rate", type=number(0.0, 1e5, lo_open=True, unit="Hz"),
                    help="control: controller rate, Hz (default 500)")

@@ -90,8 +90,9 @@ def _change(value: float, ref: float) -> float:
 def control_study(cfg: MachineConfig, out: Path, command: str, speeds=(600, 800, 1000, 1200),
                   unbalances=(0.62, 1.0), controllers=DEFAULT_CONTROLLERS, duration_s: float = 20.0,
                   window_s: float = 5.0, control_rate_hz: float = 500.0, workers: int | None = None,
-                  cabinets=CABINETS, params: dict[str, dict] | None = None):
-    """Every controller x speed x unbalance x cabinet; ``params`` per controller name overrides its defaults."""
+                  cabinets=CABINETS, params: dict[str, dict] | None = None, points: str | None = None):
+    """Every controller x speed x unbalance x cabinet; ``params`` per controller name overrides its defaults;
+    ``points`` names the point set the speeds and unbalances came from (recorded in the report)."""
     known = available_controllers()
     missing = [c for c in controllers if c not in known]
     if missing:
@@ -132,6 +133,8 @@ def control_study(cfg: MachineConfig, out: Path, command: str, speeds=(600, 800,
     settings = {"duration_s": duration_s, "steady_window_s": window_s, "control_rate_hz": control_rate_hz,
                 "spin-up": f"eq. 2.28, tau {cfg.drum.spinup_tau_s} s", "layout": cfg.dampers.layout,
                 "model": cfg.simulation.model, "cabinets": ", ".join(cabinets)}
+    if points:
+        settings["points"] = points
     if params:
         settings["params"] = params
     table = write_outputs(out, "control", command, rows, COLUMNS, settings, notes, plots, wall)

@@ -34,7 +34,8 @@ S_HELD, S_CMD, S_MR, S_REVS, S_LAST_ANGLE, S_MR_EARLY, S_EARLY_SET = 16, 17, 18,
 STATE_SIZE = 24
 # the adaptive schedule's parameter vector p
 (A_BANDWIDTH, A_LEAK, A_BETA, A_LOW, A_SWITCH, A_BLEND, A_PRIOR_MR, A_EST_TAU, A_HP_HZ, A_ACT_TAU, A_MASS, A_MIN_REVS,
- A_EST_RPM, A_LO, A_HI, A_K00, A_K01, A_K10, A_K11, A_CAP_RPM) = range(20)
+ A_EST_RPM, A_LO, A_HI, A_K00, A_K01, A_K10, A_K11, A_CAP_RPM, A_FLOOR, A_CEIL, A_FLOOR_RPM, A_EARLY_WEIGHT,
+ A_SIZE) = range(25)
 RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 
 
@@ -134,8 +135,12 @@ def estimate_unbalance(p, st, dt, lvdt_k, accel_k, angle_k, speed_k, axes):
         st[S_SFG] = forget * st[S_SFG] + (f0 * g0 + f1 * g1) * dt
         st[S_SGG] = forget * st[S_SGG] + (g0 * g0 + g1 * g1) * dt
         st[S_REVS] += abs(angle_k - st[S_LAST_ANGLE]) / (2.0 * math.pi)
-        if st[S_REVS] >= p[A_MIN_REVS] and st[S_SGG] > 0:
-            st[S_MR] = max(0.0, st[S_SFG] / st[S_SGG])
+        if st[S_SGG] > 0:
+            fit = max(0.0, st[S_SFG] / st[S_SGG])
+            # within the first min_revs the fit has seen too little of a revolution to be trusted:
+            # the prior (a light load) is a floor that a share of the fit may raise, so a heavy load
+            # gets friction as soon as the fit shows it while a light one keeps the prior's
+            st[S_MR] = fit if st[S_REVS] >= p[A_MIN_REVS] else max(p[A_PRIOR_MR], p[A_EARLY_WEIGHT] * fit)
     st[S_LAST_ANGLE] = angle_k
 
 
@@ -151,14 +156,19 @@ def _adaptive(p, mat, st, stamp_ns, lvdt, accel, angle, speed, k0, k1, out):
             st[S_LAST_W], st[S_LAST_ANGLE], st[S_MR] = speed[k], angle[k], p[A_PRIOR_MR]
         elif ready:
             estimate_unbalance(p, st, dt, lvdt[k], accel[k], angle[k], speed[k], mat)
+        # the estimate at the scan the drum enters the blend (the early-spin estimate, for the record):
+        # taken per scan, not per call, so that it does not depend on the control rate
+        if st[S_EARLY_SET] == 0.0 and abs(speed[k]) * RPM_PER_RAD_S >= p[A_SWITCH] - 0.5 * p[A_BLEND]:
+            st[S_MR_EARLY], st[S_EARLY_SET] = st[S_MR], 1.0
     w = abs(speed[k1 - 1])
     rpm = w * RPM_PER_RAD_S
-    # the estimate the schedule entered its blend with (kept for the record: the early-spin estimate)
-    if st[S_EARLY_SET] == 0.0 and rpm >= p[A_SWITCH] - 0.5 * p[A_BLEND]:
-        st[S_MR_EARLY], st[S_EARLY_SET] = st[S_MR], 1.0
-    # the force the friction follows stops growing at cap_rpm (past the resonances it only loads the cabinet)
+    # the force the friction follows stops growing at cap_rpm (past the resonances it only loads the cabinet);
+    # the floor holds only where a whirling tub cannot be locked, the ceiling everywhere (adaptive.py says why)
     w_cap = min(w, p[A_CAP_RPM] / RPM_PER_RAD_S)
-    level = blend(rpm, p[A_BETA] * st[S_MR] * w_cap * w_cap, p[A_LOW], p[A_SWITCH], p[A_BLEND])
+    follow = p[A_BETA] * st[S_MR] * w_cap * w_cap
+    if rpm >= p[A_FLOOR_RPM]:
+        follow = max(follow, p[A_FLOOR])
+    level = blend(rpm, min(p[A_CEIL], follow), p[A_LOW], p[A_SWITCH], p[A_BLEND])
     st[S_CMD] = min(p[A_HI], max(p[A_LO], level))
     out[:] = level
 
