@@ -4,6 +4,8 @@ import json
 import numpy as np
 import pytest
 
+from hwm_sim.apps.errors import UsageError
+from hwm_sim.apps.studies.points import load_point_sets
 from hwm_sim.cli import main
 from hwm_sim.core.cabinet_stability import cabinet_stability
 from hwm_sim.core.config import load_config
@@ -66,6 +68,32 @@ def test_bad_study_arguments_are_named(tmp_path, capsys):
     assert "--unbalances" in capsys.readouterr().err
     assert main(["study", "springs", "--out", str(tmp_path), "--cabinet", "soft"]) == 2
     assert "--cabinet" in capsys.readouterr().err
+    assert main(["study", "control", "--out", str(tmp_path / "o"), "--points", "nope"]) == 2
+    assert "'nope'" in capsys.readouterr().err
+    assert main(["study", "control", "--out", str(tmp_path / "o"), "--points", "study", "--speeds", "600"]) == 2
+    assert "--points" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_point_sets_load_and_bad_ones_are_named(tmp_path):
+    sets = load_point_sets()
+    assert sets["study"].speeds_rpm == (600, 800, 1000, 1200) and sets["study"].unbalances_kg == (0.62, 1.0)
+    assert {s.role for s in sets.values()} == {"tuning", "seen", "heldout"}
+    # a held-out set shares no speed and no unbalance with any set a design was tuned on or has seen
+    for held in (s for s in sets.values() if s.role == "heldout"):
+        for other in (s for s in sets.values() if s.role != "heldout"):
+            assert not set(held.speeds_rpm) & set(other.speeds_rpm)
+            assert not set(held.unbalances_kg) & set(other.unbalances_kg)
+    bad = tmp_path / "points.yaml"
+    for body, named in [("a: {role: tuning, speeds_rpm: [600], unbalances_kg: [1], speed: 2}", "unknown key 'speed'"),
+                        ("a: {role: judged, speeds_rpm: [600], unbalances_kg: [1]}", "a.role"),
+                        ("a: {role: tuning, speeds_rpm: [.nan], unbalances_kg: [1]}", "a.speeds_rpm"),
+                        ("a: {role: tuning, speeds_rpm: [600], unbalances_kg: [-1]}", "a.unbalances_kg"),
+                        ("a: {role: tuning, speeds_rpm: [600]}", "missing unbalances_kg"), ("a: [", "malformed")]:
+        bad.write_text(body)
+        with pytest.raises(UsageError) as err:
+            load_point_sets(bad)
+        assert str(bad) in str(err.value) and named in str(err.value)
 
 
 def test_stability_margins_at_rest_are_one():
