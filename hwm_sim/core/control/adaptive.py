@@ -14,11 +14,11 @@ Three bounds make it hold across load (docs/control.md, "Why light and heavy loa
 
 * before the estimator has seen ``min_revs`` revolutions it assumes ``prior_mass_kg``, a light
   load, raised by ``early_weight`` times its partial fit as soon as that shows more.  A prior
-  above the real load (the old 0.62 kg for 0.35-0.45 kg) held a light tub nearly stuck through
+  above the real load (the old 0.62 kg for a 0.35 kg load) held a light tub nearly stuck through
   the resonance, and its break-away above it started a free oscillation: the run-up peak;
 * ``ceiling_level_N`` bounds the level, near the stock damper's force at high piston speed
   (eq. 2.26's C0 = 85.7 N): above the resonance friction only adds to what reaches the
-  cabinet, and 0.4 x a heavy load's force (100-110 N at 1.5-1.7 kg) cost tipping and sliding
+  cabinet, and 0.4 x a heavy load's force (103-107 N at 1.7 kg) cost tipping and sliding
   margin at 250-400 rpm;
 * from ``floor_from_rpm`` on (about 1.6 times the highest mode, where a whirling tub cannot be
   locked by friction) the level is at least ``floor_level_N``: a light load's proportional level
