@@ -44,6 +44,12 @@ def sensor_params(cfg: MachineConfig) -> np.ndarray:
     return sp
 
 
+def _noise(rng: np.random.Generator, sigma: float, shape: tuple) -> np.ndarray:
+    """Unit normal draws for a sensor of noise ``sigma``; zeros, drawn from nothing, when it has
+    none (the diagnosis' ideal sensors): the kernel scales them by sigma either way."""
+    return rng.standard_normal(shape) if sigma != 0.0 else np.zeros(shape)
+
+
 class RigSensorModel:
     """The rig's DAQ: every sensor of every scan, noise streams and filter states kept between calls."""
 
@@ -83,9 +89,10 @@ class RigSensorModel:
         self._phase = (self._phase + len(truth)) % self.decimate
         n = len(pick)
         n_lc, n_pt = len(self.loadcells), len(self.points)
-        noise_lc = self.rng_loadcell.standard_normal((n, n_lc))
-        noise_lvdt = self.rng_lvdt.standard_normal((n, 2))
-        noise_acc = self.rng_accel.standard_normal((n, n_pt, 3))
+        s = self.cfg
+        noise_lc = _noise(self.rng_loadcell, s.loadcell_noise_N, (n, n_lc))
+        noise_lvdt = _noise(self.rng_lvdt, s.lvdt_noise_m, (n, 2))
+        noise_acc = _noise(self.rng_accel, s.accel_noise_m_s2, (n, n_pt, 3))
         loadcell, lvdt, accel = np.empty((n, n_lc)), np.empty((n, 2)), np.empty((n, n_pt, 3))
         angle, speed = np.empty(n), np.empty(n)
         cab = np.zeros_like(truth.pos) if truth.cabinet_disp is None else truth.cabinet_disp
