@@ -2,11 +2,12 @@
 
     .venv/bin/python bench/bench_bag_write.py [--seconds 15] [--repeat 5]
 
-The same messages (20 per-sample topics at 1 kHz, their CDR rows made once) are written by
-``write_samples_bag`` with and without zstd chunks, and by a plain rosbags ``Writer`` (one
-``write()`` per message, time order) with and without zstd chunks.  Prints, per writer, the
-best and median wall time of --repeat runs, CPU time, messages per second and file size, then
-``read_rig_bag`` on our bag.  Run it under ``flock /tmp/hwm_bench.lock`` on a shared machine.
+The same messages (21 per-sample topics at 1 kHz, /tf among them, and the latched ones) are
+written by ``write_samples_bag`` with and without zstd chunks, and by a plain rosbags ``Writer``
+(one ``write()`` per message, time order) with and without zstd chunks; each writer makes its
+CDR rows with the same converters in every run, and the bags' message counts must agree.
+Prints, per writer, the best and median wall time of --repeat runs, CPU time, messages per
+second and file size, then ``read_rig_bag`` on our bag.  Run it under ``flock /tmp/hwm_bench.lock`` on a shared machine.
 """
 from __future__ import annotations
 
@@ -18,12 +19,13 @@ import tempfile
 import time
 from pathlib import Path
 
+import yaml
+
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))  # the synthetic fixtures
 from msgs_fixtures import make_rig, make_run_info, make_truth
 from rosbags_baseline import rosbags_write  # bench/ is the script's own folder
 
 from hwm_msgs_py.bag import write_samples_bag
-from hwm_msgs_py.convert import rig_series, truth_series
 from hwm_msgs_py.rig_reader import read_rig_bag
 
 
@@ -35,17 +37,16 @@ def main() -> int:
     n = int(args.seconds * 1000)
     info = make_run_info()
     truth, rig = make_truth(n), make_rig(n, run_info=info)
-    series = truth_series(truth) + rig_series(rig)
-    count = 2 + sum(len(s) for s in series)
     writers = {
         "ours, none": lambda p: write_samples_bag(p, truth, rig, info, compress=False),
         "ours, zstd": lambda p: write_samples_bag(p, truth, rig, info, compress=True),
-        "rosbags Writer, none": lambda p: rosbags_write(p, series, info, False),
-        "rosbags Writer, zstd": lambda p: rosbags_write(p, series, info, True),
+        "rosbags Writer, none": lambda p: rosbags_write(p, truth, rig, info, False),
+        "rosbags Writer, zstd": lambda p: rosbags_write(p, truth, rig, info, True),
     }
     walls: dict[str, list[float]] = {k: [] for k in writers}
     cpus: dict[str, list[float]] = {k: [] for k in writers}
     sizes: dict[str, int] = {}
+    counts: dict[str, int] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for write in writers.values():            # first use: type store, layouts, imports
             write(Path(tmp) / "warm")
@@ -58,11 +59,16 @@ def main() -> int:
                 walls[name].append(time.perf_counter() - w)
                 cpus[name].append(time.process_time() - c)
                 sizes[name] = sum(f.stat().st_size for f in path.iterdir())
+                counts[name] = yaml.safe_load((path / "metadata.yaml").read_text())[
+                    "rosbag2_bagfile_information"]["message_count"]
                 if name == "ours, zstd":
                     t0 = time.perf_counter()
                     read_rig_bag(path)
                     t_read = time.perf_counter() - t0
                 shutil.rmtree(path)
+    if len(set(counts.values())) != 1:
+        raise SystemExit(f"the writers wrote different message counts: {counts}")
+    count = counts["ours, zstd"]
     print(f"{args.seconds:g} s synthetic run: {count} messages; best / median of {args.repeat}, interleaved")
     base = statistics.median(walls["rosbags Writer, none"])
     for name in writers:

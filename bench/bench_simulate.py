@@ -1,19 +1,22 @@
 """``hwm simulate`` whole process, from process start to a complete bag, side by side in one run.
 
-    .venv/bin/python bench/bench_simulate.py [--repeat 5] [--baseline REV] [--speed-rpm 764.77] [--duration 15]
+    .venv/bin/python bench/bench_simulate.py [--repeat 5] [--baseline REV | --baseline-tree DIR]
+                                             [--speed-rpm 764.77] [--duration 15]
 
 Each variant is a fresh ``python`` process (cold start) timed until it exits; each runs once
 untimed first, so the numba cache is warm.  Repeats are interleaved, so load on a shared
 machine hits every variant alike (run it under ``flock /tmp/hwm_bench.lock``):
 
-* ``today``: ``hwm simulate`` of commit REV (default ``main``) from a temporary git worktree;
-* ``rosbags``: this tree's simulation with its CDR rows written by a plain rosbags ``Writer``,
-  one ``write()`` per message in time order (what a user of rosbags would write);
+* ``today``: ``hwm simulate`` of commit REV (default ``main``) from a temporary git worktree,
+  or of the checkout DIR (``--baseline-tree``);
+* ``rosbags``: this tree's simulation with the same messages written by a plain rosbags
+  ``Writer``, one ``write()`` per message in time order (what a user of rosbags would write);
 * ``ours zstd`` / ``ours none``: this tree's ``hwm simulate --compress zstd|none``.
 
 Every bag is checked complete (metadata.yaml and the MCAP statistics agree on the message
-count).  Prints best and median wall time, median CPU (user + sys), bag size, and ratios of
-medians against ``today`` and ``rosbags``.
+count), and every variant must write as many messages as the others.  Prints best and median
+wall time, median CPU (user + sys), bag size, and ratios of medians against ``today`` and
+``rosbags``.
 """
 from __future__ import annotations
 
@@ -37,17 +40,14 @@ ROSBAGS = """
 import sys, time
 sys.path.insert(0, sys.argv[4])
 from rosbags_baseline import rosbags_write
-from hwm_msgs_py.convert import rig_series, truth_series
-from hwm_msgs_py.scene import truth_mounts
+from hwm_msgs_py.scene import Scene
 from hwm_sim.core.config import load_config
 from hwm_sim.core.pipeline import offline_run, profile_from_args
 
 out, rpm, duration = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
 cfg = load_config()
-epoch = time.time_ns()
-run = offline_run(cfg, profile_from_args(cfg, rpm), duration, run_id="rosbags", start_time_ns=epoch)
-series = truth_series(run.truth, epoch_ns=epoch) + rig_series(run.rig)
-rosbags_write(out, series, run.run_info, False, truth_mounts(run.truth))
+run = offline_run(cfg, profile_from_args(cfg, rpm), duration, run_id="rosbags", start_time_ns=time.time_ns())
+rosbags_write(out, run.truth, run.rig, run.run_info, False, Scene.from_model(cfg, run.model))
 """
 
 
@@ -80,18 +80,21 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--baseline", default="main", help="commit of 'today' (default main)")
+    ap.add_argument("--baseline-tree", type=Path, help="checkout of 'today' (instead of a worktree of --baseline)")
     ap.add_argument("--speed-rpm", type=float, default=764.77)
     ap.add_argument("--duration", type=float, default=15.0)
     args = ap.parse_args()
-    rev = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", args.baseline], check=True,
-                         capture_output=True, text=True).stdout.strip()
+    tree = args.baseline_tree.resolve() if args.baseline_tree else ROOT
+    rev = subprocess.run(["git", "-C", str(tree), "rev-parse", "--short", "HEAD" if args.baseline_tree
+                          else args.baseline], check=True, capture_output=True, text=True).stdout.strip()
     spin = ["--speed-rpm", str(args.speed_rpm), "--duration", str(args.duration)]
     py = sys.executable
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        old = tmp / "today"
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(old), rev], check=True,
-                       capture_output=True)
+        old = args.baseline_tree.resolve() if args.baseline_tree else tmp / "today"
+        if not args.baseline_tree:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(old), rev], check=True,
+                           capture_output=True)
         try:
             variants = {
                 f"today ({rev})": (lambda out: [py, "-m", "hwm_sim.cli", "simulate", "--out", out, *spin], old),
@@ -118,8 +121,11 @@ def main() -> int:
                     cpus[name].append(cpu)
                     shutil.rmtree(bag)
         finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], check=False,
-                           capture_output=True)
+            if not args.baseline_tree:
+                subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], check=False,
+                               capture_output=True)
+    if len({count for count, _ in sizes.values()}) != 1:
+        raise SystemExit(f"the variants wrote different message counts: {sizes}")
     med = {k: statistics.median(v) for k, v in walls.items()}
     today, plain = med[f"today ({rev})"], med["rosbags Writer"]
     print(f"hwm simulate --speed-rpm {args.speed_rpm:g} --duration {args.duration:g}, whole process, "

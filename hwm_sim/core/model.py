@@ -11,7 +11,6 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from hwm_sim.core.config import MachineConfig
 from hwm_sim.core.damper_law import tustin_row
@@ -37,6 +36,7 @@ from hwm_sim.core.layout import (
     STATE_SIZE,
     TIE,
 )
+from hwm_sim.core.newton import solve_root
 from hwm_sim.core.spring_law import spring_row
 
 # which accelerations each model keeps: (x, y, z, rot x, rot y, rot z)
@@ -135,9 +135,8 @@ class Model:
             x[mask] = xm
             return residual(x)
 
-        sol = least_squares(full, np.zeros(int(mask.sum())), xtol=1e-15, ftol=1e-15, gtol=1e-15)
         x = np.zeros(6)
-        x[mask] = sol.x
+        x[mask] = solve_root(full, np.zeros(int(mask.sum())), what=f"rest pose of model {out.name}").x
         out.cab_pts = out.cab_pts - x[:3]
         out.rest_state = state_from_pose(np.zeros(3), x[3:])
         _, out.rest_force, acc = out.static_load(out.rest_state)
