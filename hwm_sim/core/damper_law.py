@@ -11,8 +11,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from hwm_sim.core.jit import njit
 from hwm_sim.core.layout import (
     DAMPER_C0,
     DAMPER_C1,

@@ -24,9 +24,8 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
-
 from hwm_sim.core.damper_law import damper_force
+from hwm_sim.core.jit import njit
 from hwm_sim.core.layout import (
     B_CAB_C,
     B_CAB_K,

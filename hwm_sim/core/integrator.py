@@ -11,9 +11,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from hwm_sim.core.dynamics import derivatives
+from hwm_sim.core.jit import njit
 
 
 def drum_table(profile, t0: float, dt: float, n_steps: int) -> np.ndarray:

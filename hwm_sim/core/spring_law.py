@@ -8,8 +8,8 @@ Parameter row: the ``SPRING_*`` fields of :mod:`hwm_sim.core.layout` (k, free le
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from hwm_sim.core.jit import njit
 from hwm_sim.core.layout import ROW_SIZE, SPRING_FREE_LENGTH, SPRING_K, SPRING_K3
 
 

@@ -12,16 +12,21 @@ from pathlib import Path
 
 from hwm_sim.apps.args import config_from_args
 from hwm_sim.apps.errors import UsageError
-from hwm_sim.apps.studies.common import CABINETS
-from hwm_sim.apps.studies.control import DEFAULT_CONTROLLERS, control_study
+from hwm_sim.apps.studies.choices import CABINETS, DEFAULT_CONTROLLERS, STUDY_NAMES
 from hwm_sim.apps.studies.points import point_set
-from hwm_sim.apps.studies.suspension import dampers_study, layouts_study, springs_study
 from hwm_sim.core.arguments import DURATION_S, JOBS, SPEED_RPM, number
 from hwm_sim.core.config import ConfigError
 from hwm_sim.core.outputs import StagedOutput
-from hwm_sim.core.pipeline import check_run_size
 
-STUDIES = {"control": control_study, "dampers": dampers_study, "layouts": layouts_study, "springs": springs_study}
+
+def _study(name: str):
+    """The study function of ``name``, imported only when a study runs (off the CLI's start-up)."""
+    if name == "control":
+        from hwm_sim.apps.studies.control import control_study
+        return control_study
+    from hwm_sim.apps.studies import suspension
+    return {"dampers": suspension.dampers_study, "layouts": suspension.layouts_study,
+            "springs": suspension.springs_study}[name]
 
 
 def _floats(flag: str, text: str, parse) -> tuple[float, ...]:
@@ -41,6 +46,8 @@ def cmd_study(args) -> int:
 
 
 def _run_study(args, cfg) -> int:
+    from hwm_sim.core.pipeline import check_run_size
+
     kwargs = _study_kwargs(args)
     if "duration_s" in kwargs:
         check_run_size(cfg, kwargs["duration_s"])
@@ -48,7 +55,7 @@ def _run_study(args, cfg) -> int:
         f"hwm study {args.name} --out {args.out}"
     out = Path(args.out)
     with StagedOutput(out, force=args.force) as path:
-        _, table, notes = STUDIES[args.name](cfg, path, command, **kwargs)
+        _, table, notes = _study(args.name)(cfg, path, command, **kwargs)
     print(table)
     for line in notes:
         if line:
@@ -96,7 +103,7 @@ def _study_kwargs(args) -> dict:
 
 def add_study_parser(sub) -> None:
     s = sub.add_parser("study", help="thesis ch. 4 studies and the semi-active control evaluation")
-    s.add_argument("name", choices=sorted(STUDIES))
+    s.add_argument("name", choices=STUDY_NAMES)
     s.add_argument("--out", required=True, help="folder for results.json, report.md and plots")
     s.add_argument("--config", help="machine config YAML (default: config/lg_wd8990tds.yaml)")
     s.add_argument("--layout", help="damper layout of every run (control, dampers, springs)")

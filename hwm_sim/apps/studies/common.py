@@ -18,14 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
+from hwm_sim.apps.studies.choices import CABINETS
 from hwm_sim.apps.studies.metrics import RunFigures, run_metrics
 from hwm_sim.core.batch import run_batch
 from hwm_sim.core.config import MachineConfig
 from hwm_sim.core.model import build_model
 from hwm_sim.core.simulator import simulate
 from hwm_sim.core.spin_profile import RPM, ExponentialSpinUp
-
-CABINETS = ("rigid", "compliant")
 
 
 def cabinet_config(cfg: MachineConfig, cabinet: str) -> MachineConfig:

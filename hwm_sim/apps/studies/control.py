@@ -15,8 +15,8 @@ from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 
+from hwm_sim.apps.studies.choices import CABINETS, DEFAULT_CONTROLLERS
 from hwm_sim.apps.studies.common import (
-    CABINETS,
     Column,
     Job,
     StudyRow,
@@ -28,8 +28,6 @@ from hwm_sim.apps.studies.common import (
 from hwm_sim.core.config import MachineConfig
 from hwm_sim.core.control.base import available_controllers
 
-DEFAULT_CONTROLLERS = ("passive", "skyhook_onoff", "skyhook_continuous", "groundhook", "speed_scheduled",
-                       "lqr_clipped", "adaptive_scheduled")
 FORCE_GOAL_PCT = -31.0          # issue 5, rigid cabinet
 CABINET_GOAL_PCT = -30.0        # issue 13, compliant cabinet
 

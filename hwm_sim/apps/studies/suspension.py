@@ -8,8 +8,8 @@ from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 
+from hwm_sim.apps.studies.choices import CABINETS
 from hwm_sim.apps.studies.common import (
-    CABINETS,
     Column,
     Job,
     StudyRow,

@@ -17,7 +17,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from hwm_sim.core.jit import njit
 
 LAW_PASSIVE, LAW_SKYHOOK_ONOFF, LAW_SKYHOOK, LAW_GROUNDHOOK, LAW_SCHEDULED, LAW_LQR, LAW_ADAPTIVE = range(7)
 # mat columns

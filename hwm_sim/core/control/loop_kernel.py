@@ -10,11 +10,11 @@ NumPy calls (~10 us each) is the bulk of its cost, not the physics.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from hwm_sim.core.control.law_kernel import actuate, run_law
 from hwm_sim.core.damper_law import PASSIVE
 from hwm_sim.core.integrator import integrate
+from hwm_sim.core.jit import njit
 from hwm_sim.core.layout import CAB_DISP, DAMPER_COMMAND, OMEGA_BODY, POS, QUAT
 from hwm_sim.core.sensors.scan_kernel import scan
 

@@ -24,7 +24,8 @@ transposed step, noise, round-half-even), so ``hwm simulate`` bags did not chang
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from hwm_sim.core.jit import njit
 
 # slots of the sensor parameter vector ``sp``
 SP_LC_NOISE, SP_LC_RES, SP_LVDT_NOISE, SP_LVDT_RES, SP_ACC_NOISE, SP_ACC_RES, SP_TACH_RES, SP_HP_A, \
