@@ -3,11 +3,12 @@
     .venv/bin/python bench/profile_simulate.py [--speed-rpm 764.77] [--duration 15] [--compress zstd|none]
 
 CPU seconds (``time.process_time``) of each phase in the order the command pays them: the
-heavy third-party imports one by one, the rest of the pipeline's imports, the type store,
-model and rest equilibrium (with the numba cache load), the run, the sensor model and the
-bag.  Run it twice: the first run after a kernel change compiles.  What the interpreter
-itself costs before the first line (site, the ROS wheels' re-exec) is not in it:
-compare ``python -c pass``.
+heavy third-party imports one by one, numba's first call of a cached kernel (a spring law of
+one line: numba then loads its typing and lowering registries, which import scipy.linalg),
+the rest of the pipeline's imports, the type store, model and rest equilibrium (the other
+kernels' cache load), the run, the sensor model and the bag.  Run it twice: the first run
+after a kernel change compiles.  What the interpreter itself costs before the first line
+(site, the ROS wheels' re-exec) is not in it: compare ``python -c pass``.
 """
 from __future__ import annotations
 
@@ -33,8 +34,9 @@ def main() -> int:
     _mark("import numpy")
     import numba  # noqa: F401
     _mark("import numba")
-    import scipy.optimize  # noqa: F401
-    _mark("import scipy.optimize (the rest equilibrium's least_squares)")
+    from hwm_sim.core.spring_law import spring_row, spring_tension
+    spring_tension(1.0, spring_row(1.0, 1.0))
+    _mark("numba's first cached call (registries, scipy.linalg)")
     from hwm_sim.core.assembly import RunPlan, assemble_run
     from hwm_sim.core.config import load_config
     from hwm_sim.core.pipeline import profile_from_args

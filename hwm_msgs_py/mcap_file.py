@@ -15,9 +15,12 @@ CRCs are not computed (0 = "not computed" in the spec); the summary CRC is.
 """
 from __future__ import annotations
 
+import contextlib
+import os
 import struct
 import zlib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -69,6 +72,11 @@ def message_headers(n: int, channel: int, log_ns: np.ndarray, data_size: int) ->
 def message_record(channel: int, log_ns: int, data: bytes | bytearray | memoryview) -> bytes:
     """One Message record (sequence 0, publish time = log time, as rosbag2 writes them)."""
     return struct.pack("<BQHIQQ", OP_MESSAGE, _MESSAGE_FIXED + len(data), channel, 0, log_ns, log_ns) + data
+
+
+def _workers() -> int:
+    """Threads for chunk compression: the cores this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
 def _zstd() -> Callable[[bytes | memoryview], bytes]:
@@ -175,8 +183,9 @@ class McapFile:
 
         ``channel``, ``log_ns`` and ``offset`` give each record's channel id, log time and
         start in ``records``.  The open chunk is written first; ``records`` is then cut at
-        record starts into chunks of about ``chunk_size`` bytes.  ``progress(fraction)`` is
-        called after each chunk.
+        record starts into chunks of about ``chunk_size`` bytes, compressed on worker threads
+        (zstd releases the GIL, so the chunks compress on every core while this thread writes
+        the ones done, in order).  ``progress(fraction)`` is called after each chunk.
         """
         self.flush()
         total = len(records)
@@ -185,12 +194,20 @@ class McapFile:
         cuts = np.searchsorted(offset, np.arange(self.chunk_size, total, self.chunk_size))
         bounds = np.unique(np.concatenate([[0], cuts, [len(offset)]]))
         view = memoryview(records.data)
-        for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
-            lo = int(offset[a])
-            hi = int(offset[b]) if b < len(offset) else total
-            self._chunk(view[lo:hi], channel[a:b], log_ns[a:b], offset[a:b] - lo)
-            if progress is not None:
-                progress(hi / total)
+        pieces = [(a, b, int(offset[a]), int(offset[b]) if b < len(offset) else total)
+                  for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist())]
+        compress = self._compress
+        with contextlib.ExitStack() as stack:
+            if compress is None:
+                payloads: Iterable[bytes | memoryview] = (view[lo:hi] for _, _, lo, hi in pieces)
+            else:
+                workers = ThreadPoolExecutor(max_workers=min(len(pieces), _workers()))
+                stack.callback(workers.shutdown, cancel_futures=True)     # an error stops the queued ones
+                payloads = workers.map(compress, [view[lo:hi] for _, _, lo, hi in pieces])
+            for (a, b, lo, hi), payload in zip(pieces, payloads):
+                self._put_chunk(hi - lo, payload, channel[a:b], log_ns[a:b], offset[a:b] - lo)
+                if progress is not None:
+                    progress(hi / total)
 
     def flush(self) -> None:
         """Write the open chunk (if it holds anything)."""
@@ -204,10 +221,14 @@ class McapFile:
         self._chunk(data, chan, log, off)
 
     def _chunk(self, data: bytes | memoryview, channel: np.ndarray, log_ns: np.ndarray, offset: np.ndarray) -> None:
+        self._put_chunk(len(data), self._compress(data) if self._compress else data, channel, log_ns, offset)
+
+    def _put_chunk(self, size: int, payload: bytes | memoryview, channel: np.ndarray, log_ns: np.ndarray,
+                   offset: np.ndarray) -> None:
+        """A Chunk record of ``size`` uncompressed bytes (``payload``: as stored), then its MessageIndex records."""
         start, end = (int(log_ns.min()), int(log_ns.max())) if len(log_ns) else (0, 0)
-        payload = self._compress(data) if self._compress else data
         chunk_at = self._pos
-        head = struct.pack("<QQQI", start, end, len(data), 0) + _string(self.compression) + struct.pack(
+        head = struct.pack("<QQQI", start, end, size, 0) + _string(self.compression) + struct.pack(
             "<Q", len(payload))
         self._put(struct.pack("<BQ", OP_CHUNK, len(head) + len(payload)) + head)
         self._put(payload)
@@ -227,7 +248,7 @@ class McapFile:
             self.stats.start_ns = min(self.stats.start_ns, start)
             self.stats.end_ns = max(self.stats.end_ns, end)
         self._chunks.append(_ChunkInfo(start, end, chunk_at, chunk_len, index_offsets,
-                                       self._pos - chunk_at - chunk_len, len(payload), len(data)))
+                                       self._pos - chunk_at - chunk_len, len(payload), size))
 
     # ---- summary ------------------------------------------------------------------------
     def close(self) -> FileStats:
