@@ -20,7 +20,7 @@ from rosbags.interfaces import Qos
 
 from .errors import BagError
 from .mcap_file import McapFile
-from .typestore import typestore
+from .typestore import store_for
 
 METADATA_VERSION = 9
 ROS_DISTRO = "jazzy"
@@ -41,7 +41,7 @@ def qos_dict(qos: Qos) -> dict:
 @cache
 def type_definition(msgtype: str) -> tuple[str, str]:
     """(ros2msg definition with every dependency, RIHS01 hash) of a Jazzy message type."""
-    store = typestore()
+    store = store_for(msgtype)
     try:
         text, _ = store.generate_msgdef(msgtype, ros_version=2)
     except KeyError:
@@ -110,6 +110,12 @@ def _dump(data: object) -> str:
     return yaml.dump(data, Dumper=_DUMPER, sort_keys=False, default_flow_style=False)
 
 
+@cache
+def _qos_yaml(qos: tuple[Qos, ...]) -> str:
+    # a bag has two distinct profiles (stream, latched) over its two dozen topics
+    return _dump([qos_dict(q) for q in qos]).strip()
+
+
 def write_metadata_yaml(folder: Path, info: Mapping) -> None:
     """``folder/metadata.yaml``, written aside and renamed so a reader never sees half of it."""
     tmp = folder / "metadata.yaml.tmp"
@@ -140,7 +146,7 @@ class BagFile:
         if sid is None:
             sid = self._schemas[msgtype] = self.mcap.add_schema(msgtype, "ros2msg", text)
         cid = self.mcap.add_channel(topic, sid, SERIALIZATION, {
-            "offered_qos_profiles": _dump([qos_dict(q) for q in qos]).strip(), "topic_type_hash": digest})
+            "offered_qos_profiles": _qos_yaml(tuple(qos)), "topic_type_hash": digest})
         self.channels[topic] = cid
         self.topics[topic] = TopicEntry(topic, msgtype, list(qos))
         return cid
