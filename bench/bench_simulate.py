@@ -11,7 +11,11 @@ machine hits every variant alike (run it under ``flock /tmp/hwm_bench.lock``):
   or of the checkout DIR (``--baseline-tree``);
 * ``rosbags``: this tree's simulation with the same messages written by a plain rosbags
   ``Writer``, one ``write()`` per message in time order (what a user of rosbags would write);
-* ``ours zstd`` / ``ours none``: this tree's ``hwm simulate --compress zstd|none``.
+* ``ours zstd`` / ``ours none``: this tree's ``hwm simulate --compress zstd|none``;
+* ``numba floor``: a process that only imports numpy and numba and calls one cached kernel of
+  this tree (a one-line spring law), which is what any run of the compiled kernels pays before
+  its first step (numba loads its typing and lowering registries, and they import scipy.linalg):
+  the part of the figures above that no change of ours below numba can remove.  It writes no bag.
 
 Every bag is checked complete (metadata.yaml and the MCAP statistics agree on the message
 count), and every variant must write as many messages as the others.  Prints best and median
@@ -35,7 +39,12 @@ import yaml
 from mcap.reader import make_reader
 
 ROOT = Path(__file__).resolve().parent.parent
+FLOOR_NAME = "numba floor"
 
+FLOOR = """
+from hwm_sim.core.spring_law import spring_row, spring_tension
+spring_tension(1.0, spring_row(1.0, 1.0))
+"""
 ROSBAGS = """
 import sys, time
 sys.path.insert(0, sys.argv[4])
@@ -105,21 +114,23 @@ def main() -> int:
                                             "--compress", "zstd"], ROOT),
                 "ours, none": (lambda out: [py, "-m", "hwm_sim.cli", "simulate", "--out", out, *spin,
                                             "--compress", "none"], ROOT),
+                FLOOR_NAME: (lambda out: [py, "-c", FLOOR], ROOT),
             }
             walls: dict[str, list[float]] = {k: [] for k in variants}
             cpus: dict[str, list[float]] = {k: [] for k in variants}
             sizes: dict[str, tuple[int, int]] = {}
             for cmd, tree in variants.values():               # warm the numba cache of each tree
                 _timed(cmd(str(tmp / "warm")), tree, tree)
-                shutil.rmtree(tmp / "warm")
+                shutil.rmtree(tmp / "warm", ignore_errors=True)
             for _ in range(args.repeat):
                 for name, (cmd, tree) in variants.items():
                     bag = tmp / "bag"
                     wall, cpu = _timed(cmd(str(bag)), tree, tree)
-                    sizes[name] = _complete(bag)
                     walls[name].append(wall)
                     cpus[name].append(cpu)
-                    shutil.rmtree(bag)
+                    if name != FLOOR_NAME:
+                        sizes[name] = _complete(bag)
+                        shutil.rmtree(bag)
         finally:
             if not args.baseline_tree:
                 subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], check=False,
@@ -132,9 +143,9 @@ def main() -> int:
           f"{args.repeat} interleaved runs each, {os.cpu_count()} cores, load average "
           f"{os.getloadavg()[0]:.1f} at the end")
     for name in variants:
-        count, size = sizes[name]
+        written = f"{sizes[name][0]} messages, {sizes[name][1] / 1e6:5.1f} MB" if name in sizes else "no bag"
         print(f"  {name:16s} wall best {min(walls[name]):5.2f} s, median {med[name]:5.2f} s; cpu median "
-              f"{statistics.median(cpus[name]):5.2f} s; {count} messages, {size / 1e6:5.1f} MB; "
+              f"{statistics.median(cpus[name]):5.2f} s; {written}; "
               f"{today / med[name]:4.2f}x today, {plain / med[name]:4.2f}x rosbags")
     return 0
 
