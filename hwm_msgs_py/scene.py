@@ -12,13 +12,13 @@ it is drawn as deep as it is wide.
 """
 from __future__ import annotations
 
+import html
 import math
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cache
 from typing import Any
-from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
@@ -94,7 +94,8 @@ class Scene:
                     f'<geometry>{shape}</geometry><material name="{material}"/></visual>')
 
         def joint(name: str, kind: str, parent: str, child: str, xyz=(0.0, 0.0, 0.0), axis: str = "") -> str:
-            return (f'<joint name={quoteattr(name)} type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+            # html.escape, not xml.sax.saxutils.quoteattr: that module imports urllib and http (~20 ms)
+            return (f'<joint name="{html.escape(name)}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
                     f'<origin xyz="{" ".join(f"{v:.6g}" for v in xyz)}" rpy="0 0 0"/>{axis}</joint>')
 
         tub_cylinder = f'<cylinder radius="{self.tub_radius_m:.6g}" length="{self.tub_length_m:.6g}"/>'
