@@ -43,9 +43,9 @@ def main() -> int:
     _mark("import the rest of hwm_sim.core.pipeline")
     from hwm_msgs_py.bag import write_samples_bag
     _mark("import hwm_msgs_py.bag")
-    from hwm_msgs_py.typestore import typestore
-    typestore()
-    _mark("rosbags' Jazzy type store")
+    from hwm_msgs_py.typestore import writer_typestore
+    writer_typestore()
+    _mark("the bag writers' type store (cached definitions)")
     cfg = load_config()
     profile = profile_from_args(cfg, args.speed_rpm)
     run = assemble_run(cfg, RunPlan(profile, profile.setpoint(args.duration), run_id="profile",
