@@ -21,7 +21,7 @@ import numpy as np
 from rosbags.interfaces import Nodetype
 
 from .errors import BagError
-from .typestore import deserialize, message_fields, serialize
+from .typestore import deserialize, message_fields
 
 _DTYPES = {
     "bool": "?", "byte": "u1", "char": "u1", "int8": "i1", "uint8": "u1",
@@ -29,6 +29,7 @@ _DTYPES = {
     "int64": "<i8", "uint64": "<u8", "float32": "<f4", "float64": "<f8",
 }
 _HEADER = 4  # CDR encapsulation; alignment counts from the byte after it
+_LITTLE_ENDIAN_HEADER = b"\x00\x01\x00\x00"    # CDR_LE, no options
 
 
 def _fields(msg: Any, msgtype: str, prefix: str = "") -> Iterator[tuple[str, str, str, Any]]:
@@ -66,17 +67,26 @@ def _string_column(value: object, n: int) -> np.ndarray:
 
 
 class FixedLayout:
-    """CDR layout of messages that share the prototype's strings and sequence lengths."""
+    """CDR layout of messages that share the prototype's strings and sequence lengths.
+
+    The template is the prototype's little-endian CDR, written here from the field walk that
+    also gives the offsets (no rosbags serializer is generated for it: tests/test_bag_cdr.py
+    checks the bytes against rosbags' and rclpy's)."""
 
     def __init__(self, prototype: object, msgtype: str) -> None:
         self.msgtype = msgtype
-        self.template = np.frombuffer(serialize(prototype, msgtype), np.uint8)
-        self.size = len(self.template)
-        # Bytes that must equal the template for a message to have this layout: the
-        # encapsulation kind, string lengths and contents, sequence counts.  Padding is
-        # not among them (Fast-CDR leaves it uninitialised).
-        self._structural = np.zeros(self.size, bool)
-        self._structural[:2] = True
+        # (offset, bytes) of every value, and the spans that must equal the template for a
+        # message to have this layout: the encapsulation kind, string lengths and contents,
+        # sequence counts.  Padding is not among them (Fast-CDR leaves it uninitialised).
+        pieces: list[tuple[int, bytes]] = [(0, _LITTLE_ENDIAN_HEADER)]
+        spans: list[tuple[int, int]] = [(0, 2)]
+
+        def put(pos: int, data: bytes) -> int:     # a 4-aligned length or count and what follows it
+            start = _HEADER + _align(pos, 4)
+            pieces.append((start, data))
+            spans.append((start, start + len(data)))
+            return start - _HEADER + len(data)
+
         self._strings: dict[str, Any] = {}
         self._empty: dict[str, str] = {}
         names, formats, offsets = [], [], []
@@ -91,21 +101,23 @@ class FixedLayout:
                 names.append(path)
                 formats.append(np.dtype((_DTYPES[base], shape)) if shape else np.dtype(_DTYPES[base]))
                 offsets.append(_HEADER + pos)
+                pieces.append((_HEADER + pos, np.asarray(value, _DTYPES[base]).tobytes()))
                 pos += width * int(np.prod(shape))
             elif kind == "count":
-                pos = self._mark(pos, 4)
+                pos = put(pos, np.uint32(value).tobytes())
             else:
                 for item in value if kind == "strs" else [value]:
-                    pos = self._mark(pos, 4 + len(item.encode()) + 1)
+                    data = item.encode()
+                    pos = put(pos, np.uint32(len(data) + 1).tobytes() + data + b"\0")
                 self._strings[path] = value
-        if _HEADER + pos != self.size:
-            raise RuntimeError(f"{msgtype}: computed CDR size {_HEADER + pos} != rosbags' {self.size}")
+        self.size = _HEADER + pos
+        self.template = np.zeros(self.size, np.uint8)
+        for at, data in pieces:
+            self.template[at:at + len(data)] = np.frombuffer(data, np.uint8)
+        self._structural = np.zeros(self.size, bool)
+        for a, b in spans:
+            self._structural[a:b] = True
         self._dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": self.size})
-
-    def _mark(self, pos: int, length: int) -> int:
-        start = _HEADER + _align(pos, 4)
-        self._structural[start:start + length] = True
-        return start - _HEADER + length
 
     @property
     def columns(self) -> list[str]:

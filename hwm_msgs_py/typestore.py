@@ -22,6 +22,7 @@ from typing import Any
 
 from rosbags.interfaces import Nodetype
 from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys.base import normalize_fieldname
 from rosbags.typesys.store import Typestore
 
 from .errors import BagError
@@ -102,8 +103,11 @@ def store_for(msgtype: str) -> Typestore:
 
 
 def message_fields(msgtype: str) -> list[tuple[str, tuple[Any, Any]]]:
-    """``(name, (node type, argument))`` of each field, as rosbags' message definition holds them."""
-    return list(store_for(msgtype).get_msgdef(msgtype).fields)
+    """``(name, (node type, argument))`` of each field, as rosbags' message definition holds them
+    (read from the store's field definitions: its ``get_msgdef`` would first generate every CDR
+    and ROS 1 (de)serializer of the type and of the types in it, which the fixed-layout path
+    never calls and which were most of the layouts' first-use cost)."""
+    return [(normalize_fieldname(name), desc) for name, desc in store_for(msgtype).fielddefs[msgtype][1]]
 
 
 def msg_class(msgtype: str) -> Any:
