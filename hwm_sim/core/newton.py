@@ -46,9 +46,10 @@ def solve_root(fun: Callable[[np.ndarray], np.ndarray], x0: np.ndarray, *, max_i
     lowers the residual's norm.
 
     Each step solves J dx = -f in the least-squares sense (a singular direction takes no step)
-    and is halved until the residual's norm drops; when no halving lowers it, ``x`` is as close
-    to the root as the residual's rounding allows.  Raises :class:`NoConvergence` (naming
-    ``what``) if that does not happen within ``max_iterations`` steps.
+    and is halved until the residual's norm drops; when no halving lowers it and the step is at
+    rounding level, ``x`` is as close to the root as the residual's rounding allows.  Raises
+    :class:`NoConvergence` (naming ``what``) when a step that is not at rounding level lowers
+    nothing (a minimum of the residual that is no root) or after ``max_iterations`` steps.
     """
     x = np.array(x0, dtype=float)
     f = np.asarray(fun(x), dtype=float)
@@ -59,7 +60,8 @@ def solve_root(fun: Callable[[np.ndarray], np.ndarray], x0: np.ndarray, *, max_i
             break
         jac = _jacobian(fun, x, f)
         evaluations += len(x)
-        dx = np.linalg.lstsq(jac, -f, rcond=None)[0]
+        step = np.linalg.lstsq(jac, -f, rcond=None)[0]
+        dx = step
         for _halving in range(10):
             x_new = x + dx
             f_new = np.asarray(fun(x_new), dtype=float)
@@ -69,7 +71,10 @@ def solve_root(fun: Callable[[np.ndarray], np.ndarray], x0: np.ndarray, *, max_i
                 break
             dx = dx / 2
         else:
-            break                       # no step lowers the residual: at the root to rounding
+            if np.any(np.abs(step) > _STEP * np.maximum(1.0, np.abs(x))):
+                raise NoConvergence(f"{what}: no step along Newton's direction lowers the residual "
+                                    f"(norm {norm:.3g}): no root near the start")
+            break                       # the full step is at rounding level and lowers nothing: at the root
         x, f, norm = x_new, f_new, norm_new
         if np.all(np.abs(dx) <= _EPS * np.maximum(1.0, np.abs(x))):
             break                       # the step is below the resolution of x
