@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import shutil
 from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +18,7 @@ from hwm_sim.core.samples import RigSamples, TruthSamples
 
 from .bag_file import BagFile, bag_info, write_metadata_yaml
 from .contract import ContractError, run_epoch_ns, validate_run_info
-from .convert import Series, rig_series, run_info_msg, truth_series
+from .convert import Series, check_rig, rig_series, run_info_msg, seconds_to_ns, truth_series
 from .errors import BagError
 from .mcap_file import MESSAGE_HEADER, message_headers, message_record
 from .scene import Scene, tf_series, tf_static_msg, truth_mounts
@@ -171,6 +172,61 @@ def _message_records(series: list[Series], channels: list[int]) -> tuple[np.ndar
     return records, channel, log_ns[order].astype(np.uint64), start_sorted.astype(np.uint64)
 
 
+# What writing one window of messages holds per message besides its CDR row and its record
+# (31 bytes + the row): the index arrays _message_records builds (at most ten int64 at once).
+_INDEX_BYTES = 10 * 8
+# The bytes write_samples_bag holds at once for the window it writes: rows, records and index.
+WRITE_WINDOW_BYTES = 32 << 20
+
+
+@dataclass
+class _Source:
+    """Messages of one or more series that share their log times: ``series(rows)`` builds them."""
+
+    log_ns: np.ndarray
+    series: Callable[[slice], list[Series]]
+
+    def bytes_per_message(self) -> int:
+        """What a window holds per log time of this source (from its first row's messages)."""
+        return sum(2 * len(row) + MESSAGE_HEADER.itemsize + _INDEX_BYTES
+                   for s in self.series(slice(0, 1)) for row in _payload_rows(s))
+
+
+def _extra_source(s: Series) -> _Source:
+    if len(s.payload) != len(s.log_ns):
+        raise BagError(f"{s.topic}: {len(s.payload)} messages but {len(s.log_ns)} log times")
+    log_ns = np.asarray(s.log_ns, dtype=np.int64)
+    return _Source(log_ns, lambda rows: [Series(s.topic, s.msgtype, log_ns[rows], s.payload[rows])])
+
+
+def _window_ns(sources: list[_Source]) -> float:
+    """The time span of one window: about WRITE_WINDOW_BYTES of what a window holds; the whole
+    run at once if a source's log times are not in order (windows are cut by time)."""
+    if any(np.any(np.diff(src.log_ns) < 0) for src in sources):
+        return np.inf
+    first = min(int(src.log_ns[0]) for src in sources)
+    span = max(int(src.log_ns[-1]) for src in sources) - first + 1
+    held = sum(len(src.log_ns) * src.bytes_per_message() for src in sources)
+    return max(1.0, span * WRITE_WINDOW_BYTES / held)
+
+
+def _part(progress: Callable[[float], None] | None, k: int, n: int) -> Callable[[float], None] | None:
+    """``progress`` of the whole for the k-th of n equal parts."""
+    if progress is None:
+        return None
+    return lambda f: progress((k + f) / n)
+
+
+def _write_window(bag: BagWriter, sources: list[_Source], lo_ns: int, hi_ns: int, more: bool,
+                  progress: Callable[[float], None] | None) -> None:
+    """The messages logged in [lo_ns, hi_ns) of every source, encoded and written in time order."""
+    series = [s for src in sources
+              for s in src.series(slice(*np.searchsorted(src.log_ns, [lo_ns, hi_ns]).tolist())) if len(s)]
+    if series:
+        records, channel, log_ns, offset = _message_records(series, [bag.connection(s.topic) for s in series])
+        bag._open_file().mcap.write_records(records, channel, log_ns, offset, progress, more=more)
+
+
 def write_samples_bag(path: str | Path, truth: TruthSamples | None, rig: RigSamples | None, run_info: Mapping,
                       extra_topics: Iterable[Series] = (), *, scene: Scene | None = None, compress: bool = False,
                       progress: Callable[[float], None] | None = None) -> Path:
@@ -181,6 +237,8 @@ def write_samples_bag(path: str | Path, truth: TruthSamples | None, rig: RigSamp
     at the earliest stamp, then (with a ``scene``) ``/robot_description``.  Truth brings ``/tf``
     (the tub and drum frames).  Without a ``scene`` the mounts come from the truth and
     ``hwm_cabinet`` sits at the ``world`` origin (the floor height is the config's).
+    Messages are encoded and written a time window at a time, so what the writer holds beside
+    the samples is about WRITE_WINDOW_BYTES, whatever the run's length.
     ``progress(fraction)`` is called once per chunk.  On failure no
     partial bag is left at ``path``.  ``/clock`` is not recorded: ``ros2 bag play --clock``
     publishes its own, and two ``/clock`` publishers fight.
@@ -189,23 +247,25 @@ def write_samples_bag(path: str | Path, truth: TruthSamples | None, rig: RigSamp
     if path.exists():
         raise BagError(f"{path} exists already; a bag is only ever written into a new directory")
     info = validate_run_info(run_info, str(path), writing=True)
-    series: list[Series] = []
-    if truth is not None:
+    sources: list[_Source] = []
+    if truth is not None and len(truth):
         epoch = run_epoch_ns(info)
-        series += [*truth_series(truth, epoch_ns=epoch), tf_series(truth, epoch_ns=epoch)]
-    if rig is not None:
+        sources.append(_Source(seconds_to_ns(truth.t) + epoch, lambda rows: [
+            *truth_series(truth, rows, epoch_ns=epoch), tf_series(truth, rows, epoch_ns=epoch)]))
+    if rig is not None and len(rig):
         if rig.run_info != info:
             raise ContractError(f"{path}: rig.run_info differs from the run_info given for the bag")
-        series += rig_series(rig)
-    series += list(extra_topics)
-    series = [s for s in series if len(s)]
-    if not series:
+        check_rig(rig)          # all of it now, not window by window after half the bag is written
+        sources.append(_Source(np.asarray(rig.stamp_ns, dtype=np.int64), lambda rows: rig_series(rig, rows)))
+    sources += [_extra_source(s) for s in extra_topics if len(s)]
+    if not sources:
         raise BagError(f"{path}: nothing to write (no truth, rig or extra samples)")
-    for s in series:
-        if len(s.payload) != len(s.log_ns):
-            raise BagError(f"{s.topic}: {len(s.payload)} messages but {len(s.log_ns)} log times")
 
-    start_ns = int(min(s.log_ns.min() for s in series))
+    start_ns = int(min(src.log_ns.min() for src in sources))
+    end_ns = int(max(src.log_ns.max() for src in sources))
+    window = _window_ns(sources)
+    n_windows = 1 if np.isinf(window) else int(np.ceil((end_ns + 1 - start_ns) / window))
+    edges = [start_ns + int(k * window) for k in range(n_windows)] + [end_ns + 1]
     if scene is not None:
         tf_static = scene.tf_static_msg(start_ns)
     else:
@@ -214,11 +274,15 @@ def write_samples_bag(path: str | Path, truth: TruthSamples | None, rig: RigSamp
         with BagWriter(path, info, start_ns=start_ns, tf_static=tf_static, compress=compress) as bag:
             if scene is not None:
                 bag.write(ROBOT_DESCRIPTION, msg_class(STRING)(data=scene.urdf()), start_ns)
-            channels = [bag.connection(s.topic, s.msgtype) for s in series]
-            records, channel, log_ns, offset = _message_records(series, channels)
+            # every channel before the first message, in the order of the sources
+            for src in sources:
+                for s in src.series(slice(0, 1)):
+                    bag.connection(s.topic, s.msgtype)
             if progress is not None:
                 progress(0.0)
-            bag._open_file().mcap.write_records(records, channel, log_ns, offset, progress)
+            for k in range(n_windows):
+                _write_window(bag, sources, edges[k], edges[k + 1], more=k < n_windows - 1,
+                              progress=_part(progress, k, n_windows))
     except BaseException:
         shutil.rmtree(path, ignore_errors=True)
         raise

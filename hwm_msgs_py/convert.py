@@ -179,7 +179,8 @@ def truth_series(truth: TruthSamples, rows: slice = slice(None), epoch_ns: int =
     return out
 
 
-def _check_rig(rig: RigSamples) -> list[str]:
+def check_rig(rig: RigSamples, rows: slice = slice(None)) -> list[str]:
+    """The layout's element names, once ``rig`` has the contract's shapes and finite ``rows``."""
     info = validate_run_info(rig.run_info, "RigSamples.run_info")
     elements = layout_elements(info["layout"])
     if set(rig.loadcell) != set(elements):
@@ -190,14 +191,14 @@ def _check_rig(rig: RigSamples) -> list[str]:
                                ("lvdt", rig.lvdt, (n, 2)), ("accel", rig.accel, (n, len(ACCELEROMETERS), 3)),
                                ("drum_angle", rig.drum_angle, (n,)), ("drum_speed", rig.drum_speed, (n,))):
         _require_shape("RigSamples", name, value, shape)
-        if not np.all(np.isfinite(value)):
+        if not np.all(np.isfinite(value[rows])):
             raise ContractError(f"RigSamples.{name} has NaN or infinite values; the contract's readers reject them")
     return elements
 
 
 def rig_series(rig: RigSamples, rows: slice = slice(None)) -> list[Series]:
     """CDR rows of every ``/rig`` data topic, exactly as ../shared/INTERFACES.md specifies."""
-    elements = _check_rig(rig)
+    elements = check_rig(rig, rows)
     ns = np.asarray(rig.stamp_ns[rows], dtype=np.int64)
     if ns.size and ns.min() <= 0:
         raise ValueError("RigSamples.stamp_ns must be > 0 (a zero stamp means 'unset' in ROS)")

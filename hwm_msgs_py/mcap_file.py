@@ -22,6 +22,7 @@ import zlib
 from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +43,7 @@ MESSAGE_HEADER = np.dtype({"names": ["op", "length", "channel", "sequence", "log
 _MESSAGE_FIXED = MESSAGE_HEADER.itemsize - 9     # record length = this + data length
 _INDEX_ENTRY = np.dtype([("log_time", "<u8"), ("offset", "<u8")])
 _NO_TIME = 2**64 - 1
+_Records = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]     # records, channel, log_ns, offset
 
 
 def _string(text: str | bytes) -> bytes:
@@ -140,6 +142,8 @@ class McapFile:
         self.stats = FileStats()
         self._buf = bytearray()                  # the open chunk (streaming writes)
         self._index: list[tuple[int, int, int]] = []
+        # the last, not yet full chunk of write_records(..., more=True): records, channel, log_ns, offset
+        self._tail: _Records | None = None
 
     # ---- records ---------------------------------------------------------------------
     def _put(self, data: bytes | memoryview) -> None:
@@ -178,27 +182,49 @@ class McapFile:
             self.flush()
 
     def write_records(self, records: np.ndarray, channel: np.ndarray, log_ns: np.ndarray, offset: np.ndarray,
-                      progress: Callable[[float], None] | None = None) -> None:
+                      progress: Callable[[float], None] | None = None, more: bool = False) -> None:
         """Many Message records, back to back in ``records`` (uint8), in file order.
 
         ``channel``, ``log_ns`` and ``offset`` give each record's channel id, log time and
         start in ``records``.  The open chunk is written first; ``records`` is then cut at
-        record starts into chunks of about ``chunk_size`` bytes, compressed on worker threads
-        (zstd releases the GIL, so the chunks compress on every core while this thread writes
-        the ones done, in order).  ``progress(fraction)`` is called after each chunk.
+        record starts into chunks of at least ``chunk_size`` bytes (but the last), compressed on
+        worker threads (zstd releases the GIL, so the chunks compress on every core while this
+        thread writes the ones done, in order).  With ``more`` the last, partly filled chunk is
+        held back and continued by the next call, so a bag written window by window has the
+        same full chunks as one written at once.  ``progress(fraction)`` is called after each chunk.
         """
-        self.flush()
-        total = len(records)
         if not len(offset):
             return
-        cuts = np.searchsorted(offset, np.arange(self.chunk_size, total, self.chunk_size))
-        bounds = np.unique(np.concatenate([[0], cuts, [len(offset)]]))
+        if self._tail is None:
+            self.flush()
+        else:
+            # the held-back chunk takes the first records, up to where a chunk started with it ends
+            tail, self._tail = self._tail, None
+            k = int(np.searchsorted(offset, self.chunk_size - len(tail[0])))
+            lo = int(offset[k]) if k < len(offset) else len(records)
+            head = _joined(tail, (records[:lo], channel[:k], log_ns[:k], offset[:k]))
+            if k == len(offset) and more:
+                self._tail = head
+                return
+            self._chunk(memoryview(head[0].data), *head[1:])
+            records, channel, log_ns, offset = records[lo:], channel[k:], log_ns[k:], offset[k:] - lo
+            if not len(offset):
+                return
+        total = len(records)
+        # each chunk ends at the first record starting chunk_size or more after its own start
+        bounds = [0]
+        while (cut := int(np.searchsorted(offset, offset[bounds[-1]] + self.chunk_size))) < len(offset):
+            bounds.append(cut)
+        bounds.append(len(offset))
         view = memoryview(records.data)
-        pieces = [(a, b, int(offset[a]), int(offset[b]) if b < len(offset) else total)
-                  for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist())]
+        pieces = [(a, b, int(offset[a]), int(offset[b]) if b < len(offset) else total) for a, b in pairwise(bounds)]
+        if more:
+            # held back, and copied so that the caller's buffer is freed before its next one is built
+            a, _, lo, _ = pieces.pop()
+            self._tail = (records[lo:].copy(), channel[a:].copy(), log_ns[a:].copy(), offset[a:] - lo)
         compress = self._compress
         with contextlib.ExitStack() as stack:
-            if compress is None:
+            if compress is None or not pieces:
                 payloads: Iterable[bytes | memoryview] = (view[lo:hi] for _, _, lo, hi in pieces)
             else:
                 workers = ThreadPoolExecutor(max_workers=min(len(pieces), _workers()))
@@ -210,7 +236,10 @@ class McapFile:
                     progress(hi / total)
 
     def flush(self) -> None:
-        """Write the open chunk (if it holds anything)."""
+        """Write what is held back (a chunk of :meth:`write_records` to be continued, the open chunk)."""
+        if self._tail is not None:
+            tail, self._tail = self._tail, None
+            self._chunk(memoryview(tail[0].data), *tail[1:])
         if not self._buf:
             return
         if self._index:
@@ -290,6 +319,13 @@ class McapFile:
     def abort(self) -> None:
         """Close the file as it is (no summary): for a failed write that removes it anyway."""
         self._file.close()
+
+
+def _joined(first: _Records, second: _Records) -> _Records:
+    """Two runs of records as one, the second after the first."""
+    records, channel, log_ns, offset = (np.concatenate([a, b]) for a, b in zip(first, second))
+    offset[len(first[3]):] += np.uint64(len(first[0]))
+    return records, channel, log_ns, offset
 
 
 def _chunk_index_map(offsets: Mapping[int, int]) -> bytes:

@@ -31,7 +31,7 @@ def _log(msg: str) -> None:
 
 
 def cmd_simulate(args) -> int:
-    from hwm_msgs_py.bag import write_samples_bag
+    from hwm_msgs_py.bag import WRITE_WINDOW_BYTES, write_samples_bag
     from hwm_msgs_py.scene import Scene
     from hwm_sim.core.pipeline import check_run_size, offline_run, profile_from_args
     from hwm_sim.core.progress import Progress
@@ -39,13 +39,14 @@ def cmd_simulate(args) -> int:
     cfg = config_from_args(args)
     profile = profile_from_args(cfg, args.speed_rpm, args.program)
     duration = cfg.simulation.duration_s if args.duration is None else args.duration
-    check_run_size(cfg, duration)
+    check_run_size(cfg, duration, sink_bytes=WRITE_WINDOW_BYTES)   # before any file: 1e9 s is refused at once
     out = Path(args.out)
     with StagedOutput(out, force=args.force) as path:
         t0 = time.perf_counter()
         # stamps count from the wall-clock start of the run, as a rig's would (run_info start_time_ns)
         result = offline_run(cfg, profile, duration, model=args.model, run_id=args.run_id or out.name,
-                             progress=Progress(f"simulating {duration:g} s"), start_time_ns=time.time_ns())
+                             progress=Progress(f"simulating {duration:g} s"), start_time_ns=time.time_ns(),
+                             sink_bytes=WRITE_WINDOW_BYTES)
         t_sim = time.perf_counter() - t0
         write_samples_bag(path, result.truth, result.rig, result.run_info, compress=args.compress == "zstd",
                           scene=Scene.from_model(cfg, result.model), progress=Progress("writing bag"))

@@ -394,3 +394,24 @@ def test_hwm_simulate_stamps_from_its_start_and_compresses(tmp_path):
         assert offsets.min() > 0 and np.all(offsets % 1_000_000 == 0)    # sim time on the DAQ's 1 ms grid
         with _mcap(tmp_path / name).open("rb") as f:
             assert {c.compression for c in make_reader(f).get_summary().chunk_indexes} == {compression}
+
+
+def test_a_bag_written_window_by_window_is_the_bag_written_at_once(tmp_path, monkeypatch):
+    """The writer encodes a time window at a time (its memory does not grow with the run); the
+    file must not depend on the window: same chunks, same bytes, also with an extra topic."""
+    import hwm_msgs_py.bag as bag_module
+    n = 3000
+    info = make_run_info("R1L2")
+    truth, rig = make_truth(n, "R1L2"), make_rig(n, "R1L2", start_ns=1_000_000, run_info=info)
+    extra = stability_series(rig.stamp_ns[::10], {"tipping": np.linspace(1, -1, n // 10)})
+    whole = write_samples_bag(tmp_path / "whole" / "run", truth, rig, info, extra_topics=[extra])
+    windows = []
+    write_window = bag_module._write_window
+    monkeypatch.setattr(bag_module, "WRITE_WINDOW_BYTES", 1 << 18)
+    monkeypatch.setattr(bag_module, "_write_window", lambda *a, **k: windows.append(a[2]) or write_window(*a, **k))
+    # the same bag name in both: the file holds it (metadata record)
+    streamed = write_samples_bag(tmp_path / "streamed" / "run", truth, rig, info, extra_topics=[extra])
+    assert len(windows) > 10
+    assert _mcap(streamed).read_bytes() == _mcap(whole).read_bytes()
+    with _mcap(whole).open("rb") as f:
+        assert len(list(make_reader(f).get_summary().chunk_indexes)) > 3

@@ -23,7 +23,7 @@ from hwm_msgs_py.split_bag import SplitBagWriter
 from hwm_msgs_py.topics import QOS_STREAM
 from hwm_sim.core.config import load_config
 from hwm_sim.core.outputs import MARKER
-from hwm_sim.core.pipeline import offline_run, profile_from_args
+from hwm_sim.core.pipeline import available_memory_bytes, offline_run, profile_from_args, run_memory
 
 REPO = Path(__file__).resolve().parents[1]
 CFG = load_config()
@@ -113,11 +113,61 @@ def test_import_refuses_a_run_id_that_would_escape_out(tmp_path):
 def test_huge_or_tiny_durations_are_refused_before_allocating():
     t0 = time.perf_counter()
     rc, _, err = run_hwm("simulate", "--out", "never", "--duration", "1e9")
-    assert_refused(rc, err, "simulate", "--duration 1e+09 s needs at least", "GiB")
+    assert_refused(rc, err, "simulate", "--duration 1e+09 s needs", "GiB")
     assert time.perf_counter() - t0 < 10
     rc, _, err = run_hwm("simulate", "--out", "never", "--duration", "1e-9")
     assert_refused(rc, err, "simulate", "shorter than two samples")
     assert not Path("never").exists()
+
+
+def test_a_run_that_does_not_fit_in_memory_is_refused_at_once(tmp_path):
+    """A duration whose whole estimate (samples and the bag writer's window, not the sample arrays
+    alone) is 30 % above the memory available now: refused before any file, in seconds."""
+    from hwm_msgs_py.bag import WRITE_WINDOW_BYTES
+    have = available_memory_bytes()
+    if have is None:
+        pytest.skip("no /proc/meminfo")
+    per_s = run_memory(CFG, 1000.0, 0).peak / 1000.0
+    duration = 1.3 * (have - WRITE_WINDOW_BYTES) / per_s
+    t0 = time.perf_counter()
+    rc, _, err = run_hwm("simulate", "--out", str(tmp_path / "never"), "--duration", f"{duration:.0f}")
+    assert_refused(rc, err, "simulate", "--duration", "GiB available")
+    assert time.perf_counter() - t0 < 10
+    assert not list(tmp_path.iterdir())
+
+
+# hwm simulate, its peak RSS measured from where offline_run checks the memory (clear_refs resets
+# VmHWM), beside the estimate it checked against
+_MEASURE = """
+import json, sys
+import hwm_sim.core.pipeline as pipeline
+from hwm_sim.cli import main
+def status(key):
+    with open("/proc/self/status") as fh:
+        return next(int(line.split()[1]) * 1024 for line in fh if line.startswith(key + ":"))
+seen = {}
+check = pipeline.check_run_size
+def measured(cfg, duration_s, flag="--duration", sink_bytes=0):
+    check(cfg, duration_s, flag, sink_bytes)
+    with open("/proc/self/clear_refs", "w") as fh:
+        fh.write("5")
+    seen.update(rss=status("VmRSS"), estimate=pipeline.run_memory(cfg, duration_s, sink_bytes).peak)
+pipeline.check_run_size = measured
+assert main(sys.argv[1:]) == 0
+print(json.dumps({"increase": status("VmHWM") - seen["rss"], "estimate": seen["estimate"]}))
+"""
+
+
+@pytest.mark.skipif(not os.access("/proc/self/clear_refs", os.W_OK), reason="needs Linux's clear_refs")
+@pytest.mark.parametrize("duration", [5, 15, 60])
+def test_the_memory_estimate_is_within_a_factor_1_5_of_the_peak_rss(tmp_path, duration):
+    import json
+    proc = subprocess.run([sys.executable, "-c", _MEASURE, "simulate", "--out", str(tmp_path / "b"), "--duration",
+                           str(duration)], env=dict(os.environ, PYTHONPATH=str(REPO)), capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    seen = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert 1 / 1.5 <= seen["estimate"] / seen["increase"] <= 1.5, seen
 
 
 @pytest.fixture(scope="module")

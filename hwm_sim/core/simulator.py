@@ -7,6 +7,7 @@ for a whole run.  Both go through the same compiled integrator.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
@@ -77,17 +78,22 @@ class Simulator:
 
     def run(self, duration_s: float, progress: Callable[[float], None] | None = None,
             chunk_s: float = 1.0) -> TruthSamples:
-        """Integrate ``duration_s`` in chunks of ``chunk_s`` and return all samples."""
+        """Integrate ``duration_s`` in chunks of ``chunk_s`` and return all samples.
+
+        Each chunk is copied into arrays of the whole run at once, so the run holds its samples
+        and one chunk, not every chunk beside their join."""
         n_total = int(round(duration_s / self.sample_period))
         per_chunk = max(1, int(round(chunk_s / self.sample_period)))
-        parts, done = [], 0
-        while done < n_total:
-            n = min(per_chunk, n_total - done)
-            parts.append(self.advance(n))
-            done += n
-            if progress:
+        out, done = None, 0
+        while done < n_total or out is None:
+            part = self.advance(min(per_chunk, n_total - done))
+            if out is None:
+                out = _empty_run(part, n_total)
+            _put_rows(out, part, done)
+            done += len(part)
+            if progress and n_total:
                 progress(done / n_total)
-        return concat(parts)
+        return out
 
 
 def simulate(model: Model, profile: SpinProfile, duration_s: float, step_s: float = 2e-4,
@@ -109,6 +115,29 @@ def _truth(m: Model, t, state, force, accel, angle, speed) -> TruthSamples:
         work={"dampers": state[:, WORK_DAMPERS].copy(), "unbalance": state[:, WORK_UNBALANCE].copy()},
         cabinet_disp=state[:, CAB_DISP].copy(),
     )
+
+
+# the fields of TruthSamples with a row per sample
+_PER_SAMPLE = ("t", "pos", "quat_xyzw", "vel", "omega", "acc", "alpha", "element_force", "drum_angle", "drum_speed",
+               "cabinet_disp")
+
+
+def _empty_run(part: TruthSamples, n: int) -> TruthSamples:
+    """Truth samples like ``part`` with ``n`` rows, not yet filled."""
+    def empty(a):
+        return None if a is None else np.empty((n, *a.shape[1:]), a.dtype)
+    return replace(part, **{name: empty(getattr(part, name)) for name in _PER_SAMPLE},
+                   work={k: empty(v) for k, v in part.work.items()})
+
+
+def _put_rows(out: TruthSamples, part: TruthSamples, at: int) -> None:
+    """``part``'s samples into rows ``at``... of ``out``."""
+    rows = slice(at, at + len(part))
+    for name in _PER_SAMPLE:
+        if getattr(part, name) is not None:
+            getattr(out, name)[rows] = getattr(part, name)
+    for k, v in part.work.items():
+        out.work[k][rows] = v
 
 
 def concat(parts: list[TruthSamples]) -> TruthSamples:
