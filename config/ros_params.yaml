@@ -50,6 +50,7 @@
   ros__parameters:
     use_sim_time: true
     bag_path: ""
+    report_path: ""
     topics: ""
     prefixes: /hwm/,/rig/,/clock,/tf,/robot_description
     depth: 0

@@ -12,6 +12,7 @@ rclpy is imported only when the command runs, so ``hwm --help`` works without RO
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -26,7 +27,7 @@ import numpy as np
 
 from hwm_bridge.errors import NodeError
 from hwm_sim.core.arguments import DURATION_S, SEED, SPEED_RPM, number
-from hwm_sim.core.errors import HwmError
+from hwm_sim.core.errors import HwmError, Terminated
 
 # the settings the PyPI wheels need, unless the user chose otherwise
 _ENV_DEFAULTS = {"RMW_IMPLEMENTATION": "rmw_fastrtps_cpp", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
@@ -107,6 +108,29 @@ def _final_ns(plan: dict) -> int:
     return plan["params"]["sim_node"]["start_time_ns"] + int(round(round(plan["duration"] * rate) / rate * 1e9))
 
 
+# what `hwm run` says when a signal stopped it (exit status 128 + the signal's number, as a shell's)
+_STOPPED_BY = {128 + signal.SIGINT: "interrupted", 128 + signal.SIGTERM: "terminated"}
+
+
+@contextlib.contextmanager
+def _signals_deferred():
+    """SIGINT and SIGTERM wait until the block (closing the bag, stopping the nodes) is done;
+    the list it gives holds the ones that came."""
+    came: list[int] = []
+    previous = {sig: signal.signal(sig, lambda signum, frame: came.append(signum))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield came
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _exit_status(rc: int, came: list[int]) -> int:
+    """A run's exit status: a signal's (128 + its number) unless the run had failed otherwise."""
+    return 128 + came[0] if came and rc in (0, *_STOPPED_BY) else rc
+
+
 class _RunStopped(Exception):
     """The run ended early (interrupted, a node died); the bag keeps what was recorded."""
 
@@ -128,7 +152,7 @@ def run_main(args) -> int:
         # a run that stops early still keeps what was recorded (marked incomplete)
         with StagedOutput(plan["out"], force=args.force, keep_partial=True,
                           log=lambda msg: print(f"hwm run: {msg}", file=sys.stderr)) as path:
-            plan["params"]["recorder"]["bag_path"] = str(path)
+            plan["params"]["recorder"].update(bag_path=str(path), report_path=str(plan["out"]))
             progress = Progress(f"hwm run {plan['duration']:g} s")
             rc = (_run_processes if args.processes else _run_in_process)(plan, progress)
             if rc != 0:
@@ -137,6 +161,9 @@ def run_main(args) -> int:
         print(f"hwm run: error: {exc}", file=sys.stderr)
         return 2
     except _RunStopped as stop:
+        if stop.rc in _STOPPED_BY:
+            print(f"hwm run: {_STOPPED_BY[stop.rc]}; the bag holds what was recorded (exit status {stop.rc})",
+                  file=sys.stderr)
         return stop.rc
     print(f"wall time {time.perf_counter() - t0:.1f} s for {plan['duration']:g} simulated s "
           f"({'one process per node' if args.processes else 'one process'})")
@@ -180,7 +207,7 @@ def _run_in_process(plan: dict, progress) -> int:
     executor = SingleThreadedExecutor()
     for n in nodes:
         executor.add_node(n)
-    interrupted = False
+    rc = 0
     try:
         while rclpy.ok() and not sim.finished:
             executor.spin_once(timeout_sec=0.05)
@@ -194,18 +221,18 @@ def _run_in_process(plan: dict, progress) -> int:
         if late:
             print(f"hwm run: warning: after {_DRAIN_LIMIT_S:g} s the recorder still lacks the last samples of "
                   f"{', '.join(late)}", file=sys.stderr)
+    except Terminated:
+        rc = 128 + signal.SIGTERM
     except (KeyboardInterrupt, ExternalShutdownException):
-        interrupted = True
+        rc = 128 + signal.SIGINT
     finally:
-        print(recorder.report())
-        executor.shutdown()
-        for n in nodes:
-            n.destroy_node()
-        rclpy.try_shutdown()
-    if interrupted:
-        print("hwm run: interrupted; the bag holds what was recorded", file=sys.stderr)
-        return 130
-    return 0
+        with _signals_deferred() as came:
+            print(recorder.report())
+            executor.shutdown()
+            for n in nodes:
+                n.destroy_node()
+            rclpy.try_shutdown()
+    return _exit_status(rc, came)
 
 
 def _ros_args(params: dict) -> list[str]:
@@ -265,23 +292,26 @@ def _run_processes(plan: dict, progress) -> int:
         if rc == 0 and late:
             print(f"hwm run: warning: after {_DRAIN_LIMIT_S:g} s the recorder still lacks the last samples of "
                   f"{', '.join(late)}", file=sys.stderr)
+    except Terminated:
+        rc = 128 + signal.SIGTERM
     except (KeyboardInterrupt, ExternalShutdownException):
-        rc = 130
+        rc = 128 + signal.SIGINT
     finally:
-        for name in order:          # recorder first: it closes the bag on SIGINT
-            p = procs[name]
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                print(f"hwm run: {name} did not stop on SIGINT within 20 s; terminating it", file=sys.stderr)
-                p.terminate()
-                p.wait()
-        executor.shutdown()
-        monitor.destroy_node()
-        rclpy.try_shutdown()
-    return rc
+        with _signals_deferred() as came:
+            for name in order:          # recorder first: it closes the bag on SIGINT
+                p = procs[name]
+                if p.poll() is None:
+                    p.send_signal(signal.SIGINT)
+                try:
+                    p.wait(timeout=20)
+                except subprocess.TimeoutExpired:
+                    print(f"hwm run: {name} did not stop on SIGINT within 20 s; terminating it", file=sys.stderr)
+                    p.terminate()
+                    p.wait()
+            executor.shutdown()
+            monitor.destroy_node()
+            rclpy.try_shutdown()
+    return _exit_status(rc, came)
 
 
 def summarize(bag: Path) -> dict:

@@ -117,6 +117,8 @@ CONTROL_NODE = (
 RECORDER = (
     Param("bag_path", "", "bag directory to create; must not exist, its parent must be writable "
           "('' = hwm_<date>_<time> in the working directory)"),
+    Param("report_path", "", "the bag's path as the logs, the status and the report name it, when bag_path is a "
+          "staging folder renamed once the recorder is done (hwm run sets it to --out; '' = bag_path)"),
     Param("topics", "", "comma-separated topics to record ('' = every topic under prefixes)"),
     Param("prefixes", "/hwm/,/rig/,/clock,/tf,/robot_description", "comma-separated topic prefixes recorded "
           "when topics is ''"),

@@ -99,6 +99,7 @@ class Recorder(Node):
         super().__init__("recorder", **kwargs)
         p = declare_all(self, RECORDER)
         self.bag_path = check_new_bag_path(Path(p["bag_path"] or datetime.now().strftime("hwm_%Y%m%d_%H%M%S")))
+        self.shown_path = Path(p["report_path"]) if p["report_path"] else self.bag_path
         self.depth = p["depth"]
         if 0 < self.depth < 100:
             raise NodeError(f"parameter depth: {self.depth} is below the contract's keep-last minimum of 100 "
@@ -137,7 +138,7 @@ class Recorder(Node):
         self.create_timer(0.5, self._publish_status, clock=self.steady)
         self._discover()
         self.get_logger().info(f"recording {', '.join(self.wanted) or 'topics under ' + ', '.join(self.prefixes)} "
-                               f"into {self.bag_path}")
+                               f"into {self.shown_path}")
 
     def _selected(self, topic: str) -> bool:
         if topic in _IGNORED:
@@ -221,7 +222,7 @@ class Recorder(Node):
             self.get_clock().now().nanoseconds, "hwm_sim: recorder", level,
             f"{total} messages on {n_topics} topics, {drops} dropped" + (f"; {others}" if others else ""),
             {"received": total, "dropped": drops, "topics": n_topics, "last_ns": self.last_ns,
-             "bag": str(self.bag_path) if self.bag is not None else "", "other_publishers": others}, "recorder"))
+             "bag": str(self.shown_path) if self.bag is not None else "", "other_publishers": others}, "recorder"))
 
     def _open(self):
         times = [t for _, t, _ in self.held if t > 0]
@@ -248,7 +249,7 @@ class Recorder(Node):
         for topic, msgtype in self.types.items():
             if not (topic == RUN_INFO and self.bag.run_info is not None):   # the writer declared it
                 self.bag.add_topic(topic, msgtype, self.qos[topic])
-        self.get_logger().info(f"bag {self.bag_path} open")
+        self.get_logger().info(f"bag {self.shown_path} open")
 
     def close(self) -> dict:
         """Write what is queued, close the bag; returns {topic: (received, dropped or None)}."""
@@ -265,8 +266,8 @@ class Recorder(Node):
     def report(self) -> str:
         stats = self.close()
         if self.bag is None:
-            return f"recorder: nothing recorded (no selected topic had a publisher); no bag at {self.bag_path}"
-        lines = [f"recorder: bag {self.bag_path} ({len(self.bag.closed_files)} file(s))",
+            return f"recorder: nothing recorded (no selected topic had a publisher); no bag at {self.shown_path}"
+        lines = [f"recorder: bag {self.shown_path} ({len(self.bag.closed_files)} file(s))",
                  f"  {'topic':44s} {'received':>9s} {'dropped':>8s}"]
         for topic in sorted(stats):
             n, d = stats[topic]

@@ -14,16 +14,8 @@ from pathlib import Path
 from hwm_sim.apps.args import config_from_args
 from hwm_sim.apps.errors import UsageError
 from hwm_sim.core.arguments import DURATION_S, JOBS, SEED, SPEED_RPM, Parser, integer, number
-from hwm_sim.core.errors import HwmError
+from hwm_sim.core.errors import HwmError, Terminated, raise_terminated
 from hwm_sim.core.outputs import StagedOutput
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised where the program is so that it unwinds like Ctrl-C (outputs cleaned up)."""
-
-
-def _on_sigterm(signum, frame):
-    raise Terminated()
 
 
 def _log(msg: str) -> None:
@@ -299,7 +291,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    previous = signal.signal(signal.SIGTERM, raise_terminated)
     try:
         return args.func(args)
     except HwmError as exc:

@@ -3,6 +3,7 @@ scores, and resuming an interrupted run (the cases themselves go through make_ca
 tested in test_diagnosis_attribution)."""
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 
@@ -156,3 +157,28 @@ def test_cases_map_onto_a_dask_cluster_in_order():
         owner, mapper = _mapper(1, cluster.scheduler_address)
         with owner:
             assert list(mapper(abs, [-3, 2, -1])) == [3, 2, 1]
+
+
+def test_reports_name_the_final_folder_not_the_staging_one(tmp_path, monkeypatch):
+    """`hwm gap-benchmark` works in a staging folder renamed at the end: what it records (the data
+    set each diagnosis names in report.json, the command) must be the folder the user gave."""
+    import hwm_sim.apps.diagnosis as diagnosis
+    import hwm_sim.apps.diagnosis.benchmark as benchmark
+    staging, final = tmp_path / ".out.x1.partial" / "out", tmp_path / "out"
+    seen = []
+
+    def make_case(case_dir, number, seed, hidden, config=None, model_form=False):
+        (case_dir / "data").mkdir(parents=True)
+        return {"effects": hidden, "params": {}, "nuisance": {}, "noise_factor": 1.0, "highpass_hz": None,
+                "footprint": []}
+
+    def diagnose(dataset, out, **kwargs):
+        seen.append(kwargs["shown_dataset"])
+        return {"verdict": {"status": "no_gap", "shrink": 0.0}, "localization": [], "cost": {"seconds": 0.0}}
+    monkeypatch.setattr(benchmark, "make_case", make_case)
+    monkeypatch.setattr(diagnosis, "diagnose", diagnose)
+    monkeypatch.setattr(benchmark, "_mapper", lambda jobs, scheduler: (contextlib.nullcontext(), map))  # in here
+    run_benchmark(1, 5, staging, ["clean"], log=lambda m: None, shown_out=final)
+    assert seen == [str(final / "clean" / "cases" / "000" / "data")]
+    for name in ("results.jsonl", "benchmark.json"):
+        assert ".partial" not in (staging / "clean" / name).read_text()

@@ -40,8 +40,11 @@ def load_dataset(folder: Path, cfg):
 
 
 def diagnose(dataset, out, config=None, jobs: int | None = None, effects=None, heldout=None,
-             scheduler: str | None = None, plots: bool = True, log=print) -> dict:
-    """Diagnose the data set folder ``dataset`` into ``out`` (report.json, report.md, PNGs)."""
+             scheduler: str | None = None, plots: bool = True, log=print, shown_dataset: str | None = None) -> dict:
+    """Diagnose the data set folder ``dataset`` into ``out`` (report.json, report.md, PNGs).
+
+    ``shown_dataset`` is the data set as the report names it, for one read from a staging folder
+    that is renamed afterwards (default: ``dataset``)."""
     from hwm_sim.apps.diagnosis.attribution import Diagnosis
     from hwm_sim.apps.diagnosis.calibrated import write_calibrated
     from hwm_sim.apps.diagnosis.effects import load_effects
@@ -66,8 +69,9 @@ def diagnose(dataset, out, config=None, jobs: int | None = None, effects=None, h
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     path = out / "calibrated.yaml"
-    missing = write_calibrated(path, cfg, res.final_fit.parts, str(folder))
-    rep = build_report(res, loaded, library, str(folder), cfg.source,
+    shown = shown_dataset or str(folder)
+    missing = write_calibrated(path, cfg, res.final_fit.parts, shown)
+    rep = build_report(res, loaded, library, shown, cfg.source,
                        {"path": path.name, "not_expressed": missing})
     write_report(out, rep, res, plots)
     return rep

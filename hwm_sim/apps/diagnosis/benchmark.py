@@ -169,6 +169,7 @@ class CaseJob:
     hidden: list[str]
     tier: str
     out: str
+    shown_out: str                     # ``out`` as the user named it (``out`` may be its staging folder)
     config: str | None
     keep_data: bool
     plots: bool
@@ -220,7 +221,8 @@ def run_case(job: CaseJob) -> CaseResult:
     # the diagnosis sees the data folder and nothing else
     try:
         rep = diagnose(case_dir / "data", case_dir / "diagnosis", config=job.config, jobs=1, plots=job.plots,
-                       effects=job.candidates, log=lambda msg: None)
+                       effects=job.candidates, log=lambda msg: None,
+                       shown_dataset=str(Path(job.shown_out) / case_dir.relative_to(job.out) / "data"))
         v = rep["verdict"]
         top = rep["localization"][0]["channel"] if rep["localization"] else None
         seconds = rep["cost"]["seconds"]
@@ -360,7 +362,7 @@ def run_tier(tier: str, cases: int, seed: int, out: Path, jobs: int = 1, config=
     done = _finished_cases(done_file, seed, hidden, ids)
     if done and not score_only:
         log(f"{tier}: {len(done)} case(s) already in {done_file}: resuming with the other {cases - len(done)}")
-    jobs_list = [CaseJob(i, seed, h, tier, str(out), config, keep_data, i < plots_for,
+    jobs_list = [CaseJob(i, seed, h, tier, str(out), str(shown_out or out), config, keep_data, i < plots_for,
                          [c for c in ids if c not in h] if tier == "out_of_library" and set(h) <= set(ids) else None)
                  for i, h in enumerate(hidden) if i not in done and not score_only]
     t0 = time.perf_counter()
