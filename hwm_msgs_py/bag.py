@@ -252,11 +252,12 @@ def write_samples_bag(path: str | Path, truth: TruthSamples | None, rig: RigSamp
         epoch = run_epoch_ns(info)
         sources.append(_Source(seconds_to_ns(truth.t) + epoch, lambda rows: [
             *truth_series(truth, rows, epoch_ns=epoch), tf_series(truth, rows, epoch_ns=epoch)]))
-    if rig is not None and len(rig):
+    if rig is not None:
         if rig.run_info != info:
             raise ContractError(f"{path}: rig.run_info differs from the run_info given for the bag")
         check_rig(rig)          # all of it now, not window by window after half the bag is written
-        sources.append(_Source(np.asarray(rig.stamp_ns, dtype=np.int64), lambda rows: rig_series(rig, rows)))
+        if len(rig):
+            sources.append(_Source(np.asarray(rig.stamp_ns, dtype=np.int64), lambda rows: rig_series(rig, rows)))
     sources += [_extra_source(s) for s in extra_topics if len(s)]
     if not sources:
         raise BagError(f"{path}: nothing to write (no truth, rig or extra samples)")
