@@ -101,8 +101,9 @@ class ProgressReporter:
         self.last_ns = -1
 
     def report(self, stamp_ns: int) -> None:
-        """Everything up to ``stamp_ns`` has been taken (sent only when it moved on)."""
-        if stamp_ns <= self.last_ns:
+        """Everything up to ``stamp_ns`` has been taken (sent only when it moved on, and not once a
+        signal has shut the context down: the recorder's last tick then only closes its bag)."""
+        if stamp_ns <= self.last_ns or not self._node.context.ok():
             return
         self.last_ns = int(stamp_ns)
         self._msg.header.stamp = self._node.get_clock().now().to_msg()

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from rosbags.rosbag2 import Reader
 
+from hwm_sim.core.outputs import marked_incomplete
 from hwm_sim.core.samples import RigSamples
 
 from .cdr_columns import columns_from_cdr
@@ -191,7 +192,10 @@ def read_rig_bag(path: str | Path, *, edge_tolerance_s: float = 0.1) -> RigSampl
     got = read_rig_channels(path)
     if got.problems:
         raise ContractError(f"{path}: " + "; ".join(got.problems), [f"{path}: {p}" for p in got.problems])
-    return rig_from_columns(got.run_info, got.columns, str(path), edge_tolerance_s, ragged_end=is_cut_short(path))
+    # a recording stopped early (killed and reindexed, or `hwm run` interrupted) ends each stream
+    # where the recorder last got it: a ragged end, of which the common span is read
+    ragged = is_cut_short(path) or marked_incomplete(path)
+    return rig_from_columns(got.run_info, got.columns, str(path), edge_tolerance_s, ragged_end=ragged)
 
 
 @dataclass

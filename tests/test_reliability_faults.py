@@ -269,3 +269,28 @@ def test_a_writer_killed_before_its_first_chunk_is_named(tmp_path, messages):
         reindex(tmp_path / "bag")
     rc, _, err = run_hwm("summary", str(tmp_path / "bag"))
     assert_refused(rc, err, "summary", "run `hwm reindex")
+
+
+def test_an_interrupted_run_is_read_over_its_streams_common_span(tmp_path):
+    """A live recording stopped early (`hwm run` interrupted: its marker says incomplete) ends each
+    stream where the recorder last got it; the readers take the common span, and refuse the same
+    ragged end in a bag that claims to be complete."""
+    import json
+
+    from msgs_fixtures import make_rig
+
+    from hwm_msgs_py.bag import BagWriter
+    from hwm_msgs_py.contract import ContractError
+    rig = make_rig(1000)
+    bag = tmp_path / "run"
+    with BagWriter(bag, rig.run_info, start_ns=int(rig.stamp_ns[0])) as w:
+        for k, s in enumerate(rig_series(rig)):
+            keep = len(s) - (300 if k == 0 else 0)       # the first stream ends 0.3 s early
+            cid = w.connection(s.topic, s.msgtype)
+            for ns, row in zip(s.log_ns[:keep].tolist(), s.payload[:keep]):
+                w.write_raw(cid, ns, row)
+    (bag / MARKER).write_text(json.dumps({"written_by": "hwm_sim", "complete": True}))
+    with pytest.raises(ContractError, match="beyond the common span"):
+        read_rig_bag(bag)
+    (bag / MARKER).write_text(json.dumps({"written_by": "hwm_sim", "complete": False}))
+    assert len(read_rig_bag(bag)) == 700

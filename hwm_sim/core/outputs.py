@@ -45,6 +45,15 @@ def written_by_hwm(path: str | Path) -> bool:
     return (Path(path) / MARKER).is_file()
 
 
+def marked_incomplete(path: str | Path) -> bool:
+    """Whether ``path`` is what hwm kept of a run that stopped early (its marker says
+    ``"complete": false``, as ``keep_partial`` writes it)."""
+    try:
+        return json.loads((Path(path) / MARKER).read_text()).get("complete") is False
+    except (OSError, UnicodeDecodeError, ValueError, AttributeError):
+        return False
+
+
 def safe_name(name: object, what: str) -> str:
     """``name`` if it is usable as one file name inside an output directory, else an error.
 
