@@ -175,7 +175,8 @@ def _message_records(series: list[Series], channels: list[int]) -> tuple[np.ndar
 # What writing one window of messages holds per message besides its CDR row and its record
 # (31 bytes + the row): the index arrays _message_records builds (at most ten int64 at once).
 _INDEX_BYTES = 10 * 8
-# The bytes write_samples_bag holds at once for the window it writes: rows, records and index.
+# The bytes write_samples_bag holds at once for the window it writes: rows, records, index and
+# the compressed chunks.
 WRITE_WINDOW_BYTES = 32 << 20
 
 
@@ -186,9 +187,12 @@ class _Source:
     log_ns: np.ndarray
     series: Callable[[slice], list[Series]]
 
-    def bytes_per_message(self) -> int:
-        """What a window holds per log time of this source (from its first row's messages)."""
+    def bytes_per_message(self, compress: bool) -> int:
+        """What a window holds per log time of this source (from its first row's messages); with
+        ``compress`` also the record's compressed copy, at most its size (the chunks of a window
+        are compressed at once and held until written)."""
         return sum(2 * len(row) + MESSAGE_HEADER.itemsize + _INDEX_BYTES
+                   + (len(row) + MESSAGE_HEADER.itemsize if compress else 0)
                    for s in self.series(slice(0, 1)) for row in _payload_rows(s))
 
 
@@ -199,14 +203,14 @@ def _extra_source(s: Series) -> _Source:
     return _Source(log_ns, lambda rows: [Series(s.topic, s.msgtype, log_ns[rows], s.payload[rows])])
 
 
-def _window_ns(sources: list[_Source]) -> float:
+def _window_ns(sources: list[_Source], compress: bool) -> float:
     """The time span of one window: about WRITE_WINDOW_BYTES of what a window holds; the whole
     run at once if a source's log times are not in order (windows are cut by time)."""
     if any(np.any(np.diff(src.log_ns) < 0) for src in sources):
         return np.inf
     first = min(int(src.log_ns[0]) for src in sources)
     span = max(int(src.log_ns[-1]) for src in sources) - first + 1
-    held = sum(len(src.log_ns) * src.bytes_per_message() for src in sources)
+    held = sum(len(src.log_ns) * src.bytes_per_message(compress) for src in sources)
     return max(1.0, span * WRITE_WINDOW_BYTES / held)
 
 
@@ -264,7 +268,7 @@ def write_samples_bag(path: str | Path, truth: TruthSamples | None, rig: RigSamp
 
     start_ns = int(min(src.log_ns.min() for src in sources))
     end_ns = int(max(src.log_ns.max() for src in sources))
-    window = _window_ns(sources)
+    window = _window_ns(sources, compress)
     n_windows = 1 if np.isinf(window) else int(np.ceil((end_ns + 1 - start_ns) / window))
     edges = [start_ns + int(k * window) for k in range(n_windows)] + [end_ns + 1]
     if scene is not None:
