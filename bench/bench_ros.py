@@ -35,10 +35,28 @@ CLK = os.sysconf("SC_CLK_TCK")
 SLOW_TOPIC = "/rig/lvdt"       # a 1 kHz topic
 
 
+def _stat_cpu_s(stat: str) -> float:
+    fields = stat.rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLK
+
+
 def cpu_s(pid: int) -> float:
     """User + system CPU seconds of a process and its threads so far."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / CLK
+    return _stat_cpu_s(Path(f"/proc/{pid}/stat").read_text())
+
+
+def thread_cpu_s(pid: int) -> dict[str, float]:
+    """CPU seconds so far per thread name of a process (threads of one name summed): tells the
+    Python thread (named after the executable) from the middleware's (Fast DDS names its own)."""
+    out: dict[str, float] = {}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            stat = (task / "stat").read_text()
+        except OSError:         # the thread ended meanwhile
+            continue
+        name = stat[stat.index("(") + 1:stat.rindex(")")]
+        out[name] = out.get(name, 0.0) + _stat_cpu_s(stat)
+    return out
 
 
 class _Env:
@@ -70,9 +88,11 @@ def run_graph(work: Path, domain: int, duration: float, rtf: float, with_consume
     try:
         monitor.wait(lambda: monitor.sim().get("state") in ("running", "finished"), 120, "the start", procs)
         t0, c0 = time.monotonic(), {p.name: cpu_s(p.proc.pid) for p in procs}
+        th0 = {p.name: thread_cpu_s(p.proc.pid) for p in procs}
         monitor.wait(lambda: monitor.sim().get("state") == "finished", duration * 20 + 120, "the end", procs)
         wall = time.monotonic() - t0
         c1 = {p.name: cpu_s(p.proc.pid) for p in procs}
+        th1 = {p.name: thread_cpu_s(p.proc.pid) for p in procs}
         status = dict(monitor.sim())
         (w0, s0), (w1, s1) = monitor.clock_first, monitor.clock_last
         out.update(wall_s=w1 - w0, sim_s=(s1 - s0) * 1e-9, sim_s_per_wall_s=(s1 - s0) * 1e-9 / (w1 - w0),
@@ -81,7 +101,11 @@ def run_graph(work: Path, domain: int, duration: float, rtf: float, with_consume
                    overruns=int(status["overruns"]), samples_published=int(status["samples_published"]),
                    held_for_consumers=int(status.get("held_for_consumers", 0)),
                    passive_fallbacks=int(status["passive_fallbacks"]),
-                   cpu_s_per_sim_s={n: round((c1[n] - c0[n]) / duration, 3) for n in c0})
+                   cpu_s_per_sim_s={n: round((c1[n] - c0[n]) / duration, 3) for n in c0},
+                   cpu_s_per_sim_s_by_thread={n: {t: round((v - th0[n].get(t, 0.0)) / duration, 3)
+                                                  for t, v in sorted(th1[n].items())
+                                                  if v - th0[n].get(t, 0.0) >= 0.001 * duration}
+                                              for n in th1})
         if with_consumers:
             topics, final = stream_topics(load_config()), epoch + int(round(duration * 1e9))
 

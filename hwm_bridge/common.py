@@ -1,7 +1,7 @@
 """What every hwm node shares: the Jazzy main() pattern, parameter declaration from the tables
-of :mod:`hwm_bridge.params`, the QoS of the live streams, the lossless consumers' progress
-announcements, the single-publisher check, rclpy message classes by name, and polled
-subscriptions.
+of :mod:`hwm_bridge.params`, the QoS of the live streams, the producers' bundles and per-sample
+topics and the consumers' way of taking them, the lossless consumers' progress announcements,
+the single-publisher check, rclpy message classes by name, and polled subscriptions.
 
 Polled subscriptions exist because at 1 kHz x ~20 topics the executor's per-message dispatch
 is the bottleneck: measured on this machine, draining a subscription with ``take_message``
@@ -27,7 +27,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import TimeReference
+from std_msgs.msg import UInt8MultiArray
 
+from hwm_msgs_py.bundle import pack_bundle, unpack_bundle
+from hwm_msgs_py.errors import HwmDataError
 from hwm_msgs_py.live import PROGRESS
 from hwm_msgs_py.topics import CLOCK
 from hwm_sim.core.errors import HwmError
@@ -176,12 +179,12 @@ class Outbox:
         return True
 
 
-def subscribers_ready(node: Node, publishers: dict, count: int, clock: Clock, since_ns: int, timeout_s: float,
+def subscribers_ready(node: Node, counts: dict[str, int], count: int, clock: Clock, since_ns: int, timeout_s: float,
                       action: str, reached: str | None = None) -> bool:
-    """True once every publisher has ``count`` subscribers (logging ``reached``, if given), or once
-    ``timeout_s`` has passed since ``since_ns`` on ``clock`` -- then with a warning naming the
-    topics still short of them."""
-    short = [t for t, p in publishers.items() if p.get_subscription_count() < count]
+    """True once every topic of ``counts`` (topic -> subscribers) has ``count`` subscribers (logging
+    ``reached``, if given), or once ``timeout_s`` has passed since ``since_ns`` on ``clock`` -- then
+    with a warning naming the topics still short of them."""
+    short = [t for t, n in counts.items() if n < count]
     if not short:
         if reached:
             node.get_logger().info(reached)
@@ -191,6 +194,104 @@ def subscribers_ready(node: Node, publishers: dict, count: int, clock: Clock, si
         return False
     node.get_logger().warning(f"{action} after {waited:.1f} s without {count} subscribers on {', '.join(short)}")
     return True
+
+
+class StreamPublishers:
+    """A producer's per-sample streams: every batch goes out as one bundle
+    (:mod:`hwm_msgs_py.bundle`), which the lossless consumers take, and message by message on
+    each topic only while that topic has a subscriber (a viewer, ``ros2 bag record``, a foreign
+    node).  So the cost of a per-sample topic is paid only for whoever reads it, and what a
+    viewer does to its topic's writer (a slow reliable reader makes it re-send) never touches
+    the lossless path."""
+
+    def __init__(self, node: Node, bundle_topic: str, publishers: dict, bundle_qos: QoSProfile):
+        """``publishers``: topic -> (rclpy publisher, type ``pkg/msg/Name``)."""
+        self.bundle = node.create_publisher(UInt8MultiArray, bundle_topic, bundle_qos)
+        self.pubs = {t: p for t, (p, _) in publishers.items()}
+        self.types = {t: m for t, (_, m) in publishers.items()}
+
+    def put(self, outbox: Outbox, parts: Sequence[tuple[str, Sequence[bytes]]]) -> None:
+        """Queue one batch, ``(topic, CDR messages)`` per topic (a list of bytes or a uint8 array of
+        rows): the bundle first, then each read topic's messages in the order given."""
+        outbox.put(self.bundle, pack_bundle([(t, self.types[t], m) for t, m in parts]))
+        for topic, messages in parts:
+            pub = self.pubs[topic]
+            if pub.get_subscription_count():
+                for m in messages:
+                    outbox.put(pub, m if isinstance(m, bytes) else m.tobytes())
+
+    def subscriber_counts(self) -> dict[str, int]:
+        """Subscribers of each topic, counting a bundle subscriber as one of every topic it carries."""
+        bundled = self.bundle.get_subscription_count()
+        return {t: bundled + p.get_subscription_count() for t, p in self.pubs.items()}
+
+
+class StreamInput:
+    """What a lossless consumer takes of a producer's per-sample streams (``channels``, topic ->
+    type): the producer's bundle, subscribed from the start; a topic whose publishers do not all
+    send that bundle (a real rig driver, the player) is subscribed to directly once it has been
+    seen for ``grace_s`` (so a producer whose bundle is discovered a little after its topics is
+    not taken twice).  :meth:`route` looks at the graph (call it every second or so)."""
+
+    def __init__(self, node: Node, bundle_topic: str, channels: dict[str, str],
+                 direct_qos: Callable[[str], QoSProfile] | None = None, grace_s: float = 1.0):
+        self.node, self.bundle_topic, self.channels = node, bundle_topic, dict(channels)
+        self.polled = PolledSubscriptions(node)
+        self.polled.add(bundle_topic, UInt8MultiArray, stream_qos())
+        self.direct_qos = direct_qos or (lambda topic: stream_qos())
+        self.grace_ns = int(grace_s * 1e9)
+        self.steady = steady_clock()
+        self.first_seen: dict[str, int] = {}
+        self.direct: set[str] = set()
+        self.bundled: set[str] = set()        # topics that have arrived in a bundle
+        self.bundles = 0
+        self.bundle_seq: int | None = None
+        self.bundles_lost = 0
+
+    def route(self) -> list[str]:
+        """Subscribe directly to the topics that need it; returns them."""
+        now = self.steady.now().nanoseconds
+        senders = {_node_name(i) for i in self.node.get_publishers_info_by_topic(self.bundle_topic)}
+        new = []
+        for topic, msgtype in self.channels.items():
+            if topic in self.direct:
+                continue
+            nodes = {_node_name(i) for i in self.node.get_publishers_info_by_topic(topic)}
+            if not nodes or nodes <= senders:
+                continue
+            if now - self.first_seen.setdefault(topic, now) < self.grace_ns:
+                continue
+            self.polled.add(topic, ros_type(msgtype), self.direct_qos(topic))
+            self.direct.add(topic)
+            new.append(topic)
+        return new
+
+    def drain(self) -> dict[str, list[tuple[bytes, int | None]]]:
+        """Everything waiting, by topic: (CDR bytes, publication sequence number or None when it
+        came in a bundle), in arrival order.  A malformed bundle is logged and skipped."""
+        out: dict[str, list[tuple[bytes, int | None]]] = {}
+        for topic, items in self.polled.drain().items():
+            if topic != self.bundle_topic:
+                out.setdefault(topic, []).extend((raw, info.get("publication_sequence_number")) for raw, info in items)
+                continue
+            for raw, info in items:
+                self._count_bundle(info.get("publication_sequence_number"))
+                try:
+                    parts = unpack_bundle(raw, f"{self.bundle_topic} message")
+                except HwmDataError as exc:
+                    self.node.get_logger().error(str(exc))
+                    continue
+                for part in parts:
+                    if part.topic in self.channels and part.topic not in self.direct:
+                        self.bundled.add(part.topic)
+                        out.setdefault(part.topic, []).extend((m, None) for m in part.messages)
+        return out
+
+    def _count_bundle(self, seq: int | None) -> None:
+        self.bundles += 1
+        if seq is not None and self.bundle_seq is not None and seq > self.bundle_seq + 1:
+            self.bundles_lost += seq - self.bundle_seq - 1
+        self.bundle_seq = seq
 
 
 def sim_time_overrides(argv: Sequence[str] | None) -> list[Parameter]:

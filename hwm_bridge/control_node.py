@@ -17,6 +17,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from hwm_bridge.errors import NodeError
+from hwm_msgs_py.bundle import RIG_BUNDLE
 from hwm_msgs_py.contract import validate_run_info
 from hwm_msgs_py.errors import ContractError
 from hwm_msgs_py.live import DAMPER_COMMAND, RigStream, command_cdr
@@ -25,12 +26,11 @@ from hwm_sim.core.control import ControllerError, available_controllers, load_co
 
 from .common import (
     Outbox,
-    PolledSubscriptions,
+    StreamInput,
     check_parameters,
     declare,
     declare_all,
     node_main,
-    ros_type,
     sample_stream_qos,
     sim_time_overrides,
     steady_clock,
@@ -68,13 +68,14 @@ class ControlNode(Node):
         self.name = name
         self.controller = None
         self.rig: RigStream | None = None
-        self.polled = PolledSubscriptions(self)
+        self.input: StreamInput | None = None
         self.cmd_pub = self.create_publisher(JointState, DAMPER_COMMAND, sample_stream_qos(p["tick_rate_hz"]))
         self.estimates_pub = self.create_publisher(String, ESTIMATES, 10)
         self.create_subscription(String, RUN_INFO, self._on_run_info, stream_qos(1, latched=True))
         self.commands_sent = 0
         self.outbox = Outbox()
         self.create_timer(1.0 / p["tick_rate_hz"], self._tick, clock=steady_clock())
+        self.create_timer(1.0, self._route, clock=steady_clock())
         self.get_logger().info(f"controller {name!r}; installed: {', '.join(sorted(self.classes))}; "
                                f"waiting for {RUN_INFO}")
 
@@ -109,18 +110,22 @@ class ControlNode(Node):
         if self.rig is not None and self.rig.run_info == info:
             return
         self.rig = RigStream(info)
-        for topic in list(self.polled.subs):
-            self.destroy_subscription(self.polled.subs.pop(topic))
-        for topic, msgtype in self.rig.channels.items():
-            self.polled.add(topic, ros_type(msgtype), stream_qos())
+        if self.input is not None:
+            for sub in self.input.polled.subs.values():
+                self.destroy_subscription(sub)
+        self.input = StreamInput(self, RIG_BUNDLE, self.rig.channels)
         self.controller = self._make(self.name)
         self.get_logger().info(f"run {info['run_id']!r}, layout {info['layout']}: controlling "
                                f"{', '.join(self.controller.dampers)}")
 
+    def _route(self):
+        for topic in self.input.route() if self.input is not None else ():
+            self.get_logger().info(f"{topic}: its publisher sends no {RIG_BUNDLE}; taking it topic by topic")
+
     def _tick(self):
-        if self.rig is None or not self.outbox.flush():
+        if self.rig is None or self.input is None or not self.outbox.flush():
             return
-        for topic, items in self.polled.drain().items():
+        for topic, items in self.input.drain().items():
             self.rig.add(topic, [raw for raw, _ in items])
         chunk = self.rig.pop()
         if chunk is None:

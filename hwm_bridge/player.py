@@ -82,7 +82,8 @@ class Player(Node):
         self.passes += 1
 
     def _ready(self) -> bool:
-        if self.waiting and subscribers_ready(self, self.pubs, self.wait_subs, self.steady, self.t_created,
+        if self.waiting and subscribers_ready(self, {t: p.get_subscription_count() for t, p in self.pubs.items()},
+                                              self.wait_subs, self.steady, self.t_created,
                                               self.wait_timeout, "starting"):
             self.waiting = False
         return not self.waiting

@@ -35,8 +35,16 @@ from rosbags.interfaces import (
 )
 
 from hwm_bridge.errors import NodeError
+from hwm_msgs_py.bundle import RIG_BUNDLE, TRUTH_BUNDLE
 from hwm_msgs_py.errors import HwmDataError
-from hwm_msgs_py.live import DIAGNOSTICS, header_stamp_ns, stamp_offset, status_cdr, truth_channels
+from hwm_msgs_py.live import (
+    DIAGNOSTICS,
+    header_stamp_ns,
+    stamp_offset,
+    status_cdr,
+    truth_bundle_channels,
+    truth_channels,
+)
 from hwm_msgs_py.rig_assembly import rig_channels
 from hwm_msgs_py.scene import Scene
 from hwm_msgs_py.split_bag import SplitBagWriter
@@ -49,6 +57,7 @@ from .common import (
     PolledSubscriptions,
     ProgressReporter,
     PublisherCensus,
+    StreamInput,
     declare_all,
     node_main,
     ros_type,
@@ -116,6 +125,11 @@ class Recorder(Node):
         self.streams = {*truth_channels(elements), *rig_channels(cfg.dampers.layout)}
 
         self.polled = PolledSubscriptions(self)
+        # sim_node's and sensor_bridge's streams come in their bundles (hwm_msgs_py.bundle)
+        bundled = {TRUTH_BUNDLE: truth_bundle_channels(elements), RIG_BUNDLE: rig_channels(cfg.dampers.layout)}
+        self.inputs = [StreamInput(self, b, chosen, self._direct_qos) for b, channels in bundled.items()
+                       if (chosen := {t: m for t, m in channels.items() if self._selected(t)})]
+        self.carried = {t for i in self.inputs for t in i.channels}
         self.types: dict[str, str] = {}
         self.qos: dict[str, list[Qos]] = {}
         self.stamp_at: dict[str, int | None] = {}     # where the log-time stamp is in the CDR
@@ -147,37 +161,54 @@ class Recorder(Node):
     def _discover(self):
         for finding in self.census.check():
             self.get_logger().error(finding)
+        for inp in self.inputs:
+            for topic in inp.route():
+                self.get_logger().info(f"{topic}: its publisher sends no {inp.bundle_topic}; recording it topic "
+                                       "by topic")
+                self._register(topic, inp.channels[topic])
         for topic, types in self.get_topic_names_and_types():
-            if topic in self.polled.subs or not self._selected(topic):
+            if topic in self.polled.subs or topic in self.carried or not self._selected(topic):
                 continue
-            pubs = self.get_publishers_info_by_topic(topic)
-            if not pubs:
+            if not self.get_publishers_info_by_topic(topic) or not self._register(topic, types[0]):
                 continue
-            msgtype = types[0]
-            try:
-                cls = ros_type(msgtype)
-                self.stamp_at[topic] = stamp_offset(msgtype)
-            except (LookupError, KeyError) as exc:
-                if topic not in self.unknown_types:
-                    self.get_logger().error(f"cannot record {topic}: {exc}")
-                    self.unknown_types.add(topic)
-                continue
-            offered = [p.qos_profile for p in pubs]
-            reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
-            latched = all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
-            qos = QoSProfile(history=HistoryPolicy.KEEP_ALL if self.depth == 0 else HistoryPolicy.KEEP_LAST,
-                             depth=max(self.depth, 1),
-                             reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
-            if not reliable:
-                self.get_logger().warning(f"{topic} has a best-effort publisher: recording best-effort, "
-                                          "messages may be lost")
-            self.types[topic], self.qos[topic] = msgtype, [bag_qos(q) for q in offered]
-            self.drops.topics.setdefault(topic, TopicCount())
-            self.polled.add(topic, cls, qos)
-            self.census.add(topic)
-            if self.bag is not None:
-                self.bag.add_topic(topic, msgtype, self.qos[topic])
+            self.polled.add(topic, ros_type(types[0]), self._direct_qos(topic))
+
+    def _direct_qos(self, topic: str) -> QoSProfile:
+        """What the recorder asks of ``topic``'s publishers when it subscribes to them."""
+        offered = [p.qos_profile for p in self.get_publishers_info_by_topic(topic)]
+        reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+        latched = bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+        if not reliable:
+            self.get_logger().warning(f"{topic} has a best-effort publisher: recording best-effort, "
+                                      "messages may be lost")
+        return QoSProfile(history=HistoryPolicy.KEEP_ALL if self.depth == 0 else HistoryPolicy.KEEP_LAST,
+                          depth=max(self.depth, 1),
+                          reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+    def _register(self, topic: str, msgtype: str) -> bool:
+        """Make ``topic`` a bag topic (its type, where its stamp is, the QoS its publishers offer);
+        False (said once) if its type cannot be recorded."""
+        if topic in self.types:
+            return True
+        try:
+            ros_type(msgtype)
+            self.stamp_at[topic] = stamp_offset(msgtype)
+        except (LookupError, KeyError) as exc:
+            if topic not in self.unknown_types:
+                self.get_logger().error(f"cannot record {topic}: {exc}")
+                self.unknown_types.add(topic)
+            return False
+        self.types[topic] = msgtype
+        self.qos[topic] = [bag_qos(p.qos_profile) for p in self.get_publishers_info_by_topic(topic)]
+        self.drops.topics.setdefault(topic, TopicCount())
+        self.census.add(topic)
+        if self.bag is not None:
+            self.bag.add_topic(topic, msgtype, self.qos[topic])
+        return True
+
+    def _carried_type(self, topic: str) -> str:
+        return next(i.channels[topic] for i in self.inputs if topic in i.channels)
 
     def _log_ns(self, topic: str, raw: bytes) -> int:
         at = self.stamp_at[topic]
@@ -187,16 +218,22 @@ class Recorder(Node):
     def _tick(self):
         if self.closed:
             return
-        for topic, items in self.polled.drain().items():
-            for raw, info in items:
-                self.drops.add(topic, info.get("publication_sequence_number"))
+        arrived = {t: [(raw, info.get("publication_sequence_number")) for raw, info in items]
+                   for t, items in self.polled.drain().items()}
+        for inp in self.inputs:
+            arrived.update(inp.drain())
+        for topic, items in arrived.items():
+            if not self._register(topic, self.types.get(topic) or self._carried_type(topic)):
+                continue
+            for raw, seq in items:
+                self.drops.add(topic, seq)
                 if topic == RUN_INFO and self.bag is None:
                     self.run_info_raw = bytes(raw)
                     continue
                 log_ns = self._log_ns(topic, raw)
                 self.last_ns[topic] = max(log_ns, self.last_ns.get(topic, 0))
                 self.held.append((topic, log_ns, raw))
-        streams = [t for t in self.polled.subs if t in self.streams]
+        streams = [t for t in self.types if t in self.streams]
         if streams:
             self.progress.report(min(self.last_ns.get(t, 0) for t in streams))
         if self.bag is None:
@@ -214,7 +251,8 @@ class Recorder(Node):
         self.held = []
 
     def _publish_status(self):
-        total, drops, n_topics = self.drops.received, self.drops.dropped, len(self.drops.topics)
+        total, n_topics = self.drops.received, len(self.drops.topics)
+        drops = self.drops.dropped + sum(i.bundles_lost for i in self.inputs)
         others = self.census.summary()
         level = 2 if others else 1 if drops else 0
         self.status_pub.publish(status_cdr(
@@ -272,6 +310,10 @@ class Recorder(Node):
             n, d = stats[topic]
             lines.append(f"  {topic:44s} {n:9d} {'?' if d is None else d:>8}")
         lines.append(f"  {'total':44s} {sum(n for n, _ in stats.values()):9d}")
+        for inp in self.inputs:
+            if inp.bundles:
+                # the streams in it came this way: a lost bundle is where their drops would show
+                lines.append(f"  {inp.bundle_topic:44s} {inp.bundles:9d} {inp.bundles_lost:>8}")
         return "\n".join(lines)
 
     def on_exit(self):

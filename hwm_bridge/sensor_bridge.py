@@ -15,6 +15,7 @@ import time
 from rclpy.node import Node
 from std_msgs.msg import String
 
+from hwm_msgs_py.bundle import RIG_BUNDLE, TRUTH_BUNDLE
 from hwm_msgs_py.convert import rig_series
 from hwm_msgs_py.live import TruthStream, truth_channels
 from hwm_msgs_py.rig_assembly import rig_channels
@@ -25,9 +26,10 @@ from hwm_sim.core.spin_profile import RPM, Programme
 
 from .common import (
     Outbox,
-    PolledSubscriptions,
     ProgressReporter,
     PublisherCensus,
+    StreamInput,
+    StreamPublishers,
     declare,
     declare_all,
     node_main,
@@ -61,16 +63,15 @@ class SensorBridge(Node):
         # equal truth stamps even when sim_node was started with another epoch
         self.truth = TruthStream(m.element_names, m.cab_pts, m.rest_force, epoch_ns=epoch)
 
-        self.polled = PolledSubscriptions(self)
-        for topic, msgtype in truth_channels(m.element_names).items():
-            self.polled.add(topic, ros_type(msgtype), stream_qos())
+        self.input = StreamInput(self, TRUTH_BUNDLE, truth_channels(m.element_names))
         qos = sample_stream_qos(cfg.sensors.daq_rate_hz)
-        self.rig_pubs = {t: self.create_publisher(ros_type(mt), t, qos)
-                         for t, mt in rig_channels(self.run_info["layout"]).items()}
+        self.rig = StreamPublishers(self, RIG_BUNDLE, {t: (self.create_publisher(ros_type(mt), t, qos), mt)
+                                                       for t, mt in rig_channels(self.run_info["layout"]).items()},
+                                    sample_stream_qos(p["tick_rate_hz"]))
         self.info_pub = self.create_publisher(String, RUN_INFO, stream_qos(1, latched=True))
         self.info_pub.publish(String(data=json.dumps(self.run_info, allow_nan=False)))
         self.progress = ProgressReporter(self)
-        self.census = PublisherCensus(self, [*self.polled.subs, *(p.topic_name for p in self.rig_pubs.values()),
+        self.census = PublisherCensus(self, [TRUTH_BUNDLE, *self.input.channels, *self.rig.pubs, RIG_BUNDLE,
                                              RUN_INFO])
 
         self.steady = steady_clock()
@@ -86,10 +87,12 @@ class SensorBridge(Node):
     def _check_publishers(self):
         for finding in self.census.check():
             self.get_logger().error(finding)
+        for topic in self.input.route():
+            self.get_logger().info(f"{topic}: its publisher sends no {TRUTH_BUNDLE}; taking it topic by topic")
 
     def _release(self) -> bool:
-        if self.wait_subs > 0 and subscribers_ready(self, self.rig_pubs, self.wait_subs, self.steady, self.t_start,
-                                                    self.wait_timeout, "publishing"):
+        if self.wait_subs > 0 and subscribers_ready(self, self.rig.subscriber_counts(), self.wait_subs, self.steady,
+                                                    self.t_start, self.wait_timeout, "publishing"):
             self.wait_subs = 0
         return self.wait_subs <= 0
 
@@ -97,7 +100,7 @@ class SensorBridge(Node):
         # while a keep-all reader's queue is full, take no more truth
         if not self.outbox.flush():
             return
-        for topic, items in self.polled.drain().items():
+        for topic, items in self.input.drain().items():
             self.truth.add(topic, [raw for raw, _ in items])
         truth = self.truth.pop()
         if truth is not None:
@@ -108,10 +111,7 @@ class SensorBridge(Node):
         if not self.held or not self._release():
             return
         for rig in self.held:
-            for series in rig_series(rig):
-                pub = self.rig_pubs[series.topic]
-                for row in series.payload:
-                    self.outbox.put(pub, row.tobytes())
+            self.rig.put(self.outbox, [(s.topic, s.payload) for s in rig_series(rig)])
             self.scans += len(rig)
         self.held = []
         self.outbox.flush()

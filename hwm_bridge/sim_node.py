@@ -22,11 +22,11 @@ from dataclasses import replace
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState, TimeReference
 from std_srvs.srv import SetBool, Trigger
 
 from hwm_bridge.errors import NodeError
+from hwm_msgs_py.bundle import TRUTH_BUNDLE
 from hwm_msgs_py.convert import stability_msg, truth_series
 from hwm_msgs_py.errors import HwmDataError
 from hwm_msgs_py.live import (
@@ -36,6 +36,7 @@ from hwm_msgs_py.live import (
     clock_cdr,
     command_from_cdr,
     status_cdr,
+    truth_bundle_channels,
     truth_channels,
 )
 from hwm_msgs_py.scene import Scene
@@ -56,6 +57,7 @@ from .common import (
     CONSUMER_STALE_S,
     Outbox,
     PublisherCensus,
+    StreamPublishers,
     check_parameters,
     declare,
     declare_all,
@@ -119,17 +121,17 @@ class SimNode(Node):
         self.stab_min: dict[str, float] = {}
         self.run_min: dict[str, float] = {}
 
-        qos = sample_stream_qos(rate)
-        self.truth_pubs = {t: self.create_publisher(ros_type(m), t, qos)
-                           for t, m in truth_channels(self.model.element_names).items()}
-        self.clock_pub = self.create_publisher(ClockMsg, CLOCK, sample_stream_qos(tick))
-        self.stab_pub = self.create_publisher(DiagnosticArray, STABILITY, sample_stream_qos(p["stability_rate_hz"]))
+        self.truth_topics = truth_channels(self.model.element_names)
+        rates = {CLOCK: tick, STABILITY: p["stability_rate_hz"]}
+        streams = {t: (self.create_publisher(ros_type(m), t, sample_stream_qos(rates.get(t, rate))), m)
+                   for t, m in truth_bundle_channels(self.model.element_names).items()}
+        self.streams = StreamPublishers(self, TRUTH_BUNDLE, streams, sample_stream_qos(tick))
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, stream_qos(10))
         self.scene = ScenePublisher(self, Scene.from_model(self.cfg, self.model))
         self.create_subscription(JointState, DAMPER_COMMAND, self._on_command, stream_qos(), raw=True)
         self.create_subscription(TimeReference, PROGRESS, self._on_progress, progress_qos())
         self.outbox = Outbox()
-        self.census = PublisherCensus(self, [CLOCK, STABILITY, *self.truth_pubs])
+        self.census = PublisherCensus(self, [*streams, TRUTH_BUNDLE])
 
         self.create_service(SetBool, "~/pause", self._srv_pause)
         self.create_service(Trigger, "~/step", self._srv_step)
@@ -248,7 +250,8 @@ class SimNode(Node):
 
     def _tick(self):
         if self.run.state is RunState.WAITING and subscribers_ready(
-                self, self.truth_pubs, self.wait_subs, self.steady, self.t_start_wait, self.wait_timeout,
+                self, {t: n for t, n in self.streams.subscriber_counts().items() if t in self.truth_topics},
+                self.wait_subs, self.steady, self.t_start_wait, self.wait_timeout,
                 "starting", reached=f"all truth topics have >= {self.wait_subs} subscribers: starting"):
             self.run.consumers_ready()
         # a keep-all reader's queue is full (the player's path) or a lossless consumer lags: hold
@@ -284,12 +287,9 @@ class SimNode(Node):
         self.sim.set_damper_commands(self.actuator.apply(commands, dt))
         truth = self.sim.advance(n)
         self.scene.publish(truth, self.epoch_ns)
-        for series in truth_series(truth, epoch_ns=self.epoch_ns):
-            pub = self.truth_pubs[series.topic]
-            for row in series.payload:
-                self.outbox.put(pub, row.tobytes())
-        self._stability(truth)
-        self.outbox.put(self.clock_pub, clock_cdr(self._stamp(truth.t[-1])))
+        parts = [(s.topic, s.payload) for s in truth_series(truth, epoch_ns=self.epoch_ns)]
+        parts += [(STABILITY, self._stability(truth)), (CLOCK, [clock_cdr(self._stamp(truth.t[-1]))])]
+        self.streams.put(self.outbox, parts)
         complete = self.outbox.flush()
         self.published += n
         due = self.pacer.due_ns(truth.t)
@@ -299,7 +299,8 @@ class SimNode(Node):
             self.get_logger().info(f"reached duration_s = {self.run.duration_s:g} s")
         return complete
 
-    def _stability(self, truth):
+    def _stability(self, truth) -> list[bytes]:
+        """The stability message due with this batch (none or one)."""
         st = cabinet_stability(truth.element_force, truth.element_cabinet_points, self.cfg.cabinet,
                                self.cfg.body.gravity_m_s2)
         for k, v in (("tip_margin", st.tip_margin), ("slide_margin", st.slide_margin)):
@@ -307,10 +308,11 @@ class SimNode(Node):
             self.stab_min[k] = min(self.stab_min.get(k, math.inf), low)
             self.run_min[k] = min(self.run_min.get(k, math.inf), low)
         self.stab_pending += len(truth)
-        if self.stab_pending >= self.stab_every:
-            stamp = self._stamp(truth.t[-1])
-            self.outbox.put(self.stab_pub, serialize(stability_msg(stamp, self.stab_min)))
-            self.stab_pending, self.stab_min = 0, {}
+        if self.stab_pending < self.stab_every:
+            return []
+        msg = serialize(stability_msg(self._stamp(truth.t[-1]), self.stab_min))
+        self.stab_pending, self.stab_min = 0, {}
+        return [msg]
 
     # ---- status ------------------------------------------------------------------------------
     def _publish_status(self):

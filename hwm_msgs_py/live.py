@@ -26,12 +26,15 @@ from .rig_assembly import rig_channels
 from .topics import (
     ACCEL_STAMPED,
     ACCELEROMETERS,
+    CLOCK,
+    CLOCK_MSG,
     DIAGNOSTIC_ARRAY,
     DRUM_STATE,
     JOINT_STATE,
     POSE_STAMPED,
     RIG_DRUM,
     RIG_LVDT,
+    STABILITY,
     TUB_ACCEL,
     TUB_POSE,
     TUB_TWIST,
@@ -60,6 +63,12 @@ def truth_channels(element_names: Sequence[str]) -> dict[str, str]:
     out.update({element_wrench(e): WRENCH_STAMPED for e in element_names})
     out[DRUM_STATE] = JOINT_STATE
     return out
+
+
+def truth_bundle_channels(element_names: Sequence[str]) -> dict[str, str]:
+    """Topic -> type of everything in sim_node's bundle (:data:`~hwm_msgs_py.bundle.TRUTH_BUNDLE`): the
+    truth topics, the stability diagnostics and /clock."""
+    return {**truth_channels(element_names), STABILITY: DIAGNOSTIC_ARRAY, CLOCK: CLOCK_MSG}
 
 
 class ColumnDecoder:
