@@ -154,6 +154,7 @@ def main(argv=None) -> int:
                     help=f"comma-separated QoS of a slow subscriber to {SLOW_TOPIC} (one real-time run each, "
                          f"beside the run without one; '' = none): {', '.join(SLOW_QOS)}")
     ap.add_argument("--json", help="write the figures there too")
+    ap.add_argument("--profile", help="run every node under cProfile, statistics in DIR/<run>/<node>.prof")
     args = ap.parse_args(argv)
     slow = [q.strip() for q in args.slow.split(",") if q.strip()]
     unknown = set(slow) - set(SLOW_QOS)
@@ -168,6 +169,9 @@ def main(argv=None) -> int:
                  ("afap_pipeline", 92, args.afap_duration, 0.0, True, None)]
     for name, domain, duration, rtf, consumers, slow_qos in runs:
         print(f"{name}: {duration:g} simulated s ...", flush=True)
+        if args.profile:
+            (Path(args.profile) / name).mkdir(parents=True, exist_ok=True)
+            os.environ["HWM_PROFILE_DIR"] = str(Path(args.profile).absolute() / name)
         results[name] = run_graph(work, domain, duration, rtf, consumers, slow_qos)
         print(json.dumps(results[name], indent=1), flush=True)
         if args.json:       # what is measured so far survives an interrupted run

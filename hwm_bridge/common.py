@@ -205,7 +205,8 @@ class StreamPublishers:
     the lossless path."""
 
     def __init__(self, node: Node, bundle_topic: str, publishers: dict, bundle_qos: QoSProfile):
-        """``publishers``: topic -> (rclpy publisher, type ``pkg/msg/Name``)."""
+        """``publishers``: topic -> (rclpy publisher, or None for a topic that goes in the bundle only,
+        type ``pkg/msg/Name``)."""
         self.bundle = node.create_publisher(UInt8MultiArray, bundle_topic, bundle_qos)
         self.pubs = {t: p for t, (p, _) in publishers.items()}
         self.types = {t: m for t, (_, m) in publishers.items()}
@@ -216,33 +217,35 @@ class StreamPublishers:
         outbox.put(self.bundle, pack_bundle([(t, self.types[t], m) for t, m in parts]))
         for topic, messages in parts:
             pub = self.pubs[topic]
-            if pub.get_subscription_count():
+            if pub is not None and pub.get_subscription_count():
                 for m in messages:
                     outbox.put(pub, m if isinstance(m, bytes) else m.tobytes())
 
     def subscriber_counts(self) -> dict[str, int]:
         """Subscribers of each topic, counting a bundle subscriber as one of every topic it carries."""
         bundled = self.bundle.get_subscription_count()
-        return {t: bundled + p.get_subscription_count() for t, p in self.pubs.items()}
+        return {t: bundled + (p.get_subscription_count() if p is not None else 0) for t, p in self.pubs.items()}
 
 
 class StreamInput:
     """What a lossless consumer takes of a producer's per-sample streams (``channels``, topic ->
-    type): the producer's bundle, subscribed from the start; a topic whose publishers do not all
-    send that bundle (a real rig driver, the player) is subscribed to directly once it has been
-    seen for ``grace_s`` (so a producer whose bundle is discovered a little after its topics is
-    not taken twice).  :meth:`route` looks at the graph (call it every second or so)."""
+    type): the producer's bundle, subscribed once it has a publisher; a topic whose publishers do
+    not all send that bundle (a real rig driver, the player) is subscribed to directly once it has
+    been seen for ``grace_s`` (so a producer whose bundle is discovered a little after its topics
+    is not taken twice).  :meth:`route` looks at the graph (call it every second or so): a
+    recorder thus subscribes to the bundle in the same look as to the producer's latched topics,
+    and a producer that waits for its bundle's subscribers starts after both."""
 
     def __init__(self, node: Node, bundle_topic: str, channels: dict[str, str],
                  direct_qos: Callable[[str], QoSProfile] | None = None, grace_s: float = 1.0):
         self.node, self.bundle_topic, self.channels = node, bundle_topic, dict(channels)
         self.polled = PolledSubscriptions(node)
-        self.polled.add(bundle_topic, UInt8MultiArray, stream_qos())
         self.direct_qos = direct_qos or (lambda topic: stream_qos())
         self.grace_ns = int(grace_s * 1e9)
         self.steady = steady_clock()
         self.first_seen: dict[str, int] = {}
         self.direct: set[str] = set()
+        self.untakeable: set[str] = set()
         self.bundled: set[str] = set()        # topics that have arrived in a bundle
         self.bundles = 0
         self.bundle_seq: int | None = None
@@ -252,16 +255,24 @@ class StreamInput:
         """Subscribe directly to the topics that need it; returns them."""
         now = self.steady.now().nanoseconds
         senders = {_node_name(i) for i in self.node.get_publishers_info_by_topic(self.bundle_topic)}
+        if senders and self.bundle_topic not in self.polled.subs:
+            self.polled.add(self.bundle_topic, UInt8MultiArray, stream_qos())
         new = []
         for topic, msgtype in self.channels.items():
-            if topic in self.direct:
+            if topic in self.direct or topic in self.untakeable:
                 continue
             nodes = {_node_name(i) for i in self.node.get_publishers_info_by_topic(topic)}
             if not nodes or nodes <= senders:
                 continue
             if now - self.first_seen.setdefault(topic, now) < self.grace_ns:
                 continue
-            self.polled.add(topic, ros_type(msgtype), self.direct_qos(topic))
+            try:
+                cls = ros_type(msgtype)
+            except LookupError as exc:
+                self.node.get_logger().error(f"cannot take {topic} from its other publishers: {exc}")
+                self.untakeable.add(topic)      # said once; its bundle parts still arrive
+                continue
+            self.polled.add(topic, cls, self.direct_qos(topic))
             self.direct.add(topic)
             new.append(topic)
         return new

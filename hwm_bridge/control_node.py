@@ -114,6 +114,7 @@ class ControlNode(Node):
             for sub in self.input.polled.subs.values():
                 self.destroy_subscription(sub)
         self.input = StreamInput(self, RIG_BUNDLE, self.rig.channels)
+        self._route()
         self.controller = self._make(self.name)
         self.get_logger().info(f"run {info['run_id']!r}, layout {info['layout']}: controlling "
                                f"{', '.join(self.controller.dampers)}")

@@ -169,9 +169,20 @@ class Recorder(Node):
         for topic, types in self.get_topic_names_and_types():
             if topic in self.polled.subs or topic in self.carried or not self._selected(topic):
                 continue
-            if not self.get_publishers_info_by_topic(topic) or not self._register(topic, types[0]):
+            if not self.get_publishers_info_by_topic(topic):
                 continue
-            self.polled.add(topic, ros_type(types[0]), self._direct_qos(topic))
+            try:
+                cls = ros_type(types[0])
+            except LookupError as exc:
+                self._cannot_record(topic, exc)
+                continue
+            if self._register(topic, types[0]):
+                self.polled.add(topic, cls, self._direct_qos(topic))
+
+    def _cannot_record(self, topic: str, why) -> None:
+        if topic not in self.unknown_types:
+            self.get_logger().error(f"cannot record {topic}: {why}")
+            self.unknown_types.add(topic)
 
     def _direct_qos(self, topic: str) -> QoSProfile:
         """What the recorder asks of ``topic``'s publishers when it subscribes to them."""
@@ -188,16 +199,13 @@ class Recorder(Node):
 
     def _register(self, topic: str, msgtype: str) -> bool:
         """Make ``topic`` a bag topic (its type, where its stamp is, the QoS its publishers offer);
-        False (said once) if its type cannot be recorded."""
+        False (said once) if its type is not one the bag can describe."""
         if topic in self.types:
             return True
         try:
-            ros_type(msgtype)
             self.stamp_at[topic] = stamp_offset(msgtype)
-        except (LookupError, KeyError) as exc:
-            if topic not in self.unknown_types:
-                self.get_logger().error(f"cannot record {topic}: {exc}")
-                self.unknown_types.add(topic)
+        except KeyError as exc:
+            self._cannot_record(topic, f"type {exc} is not a Jazzy type")
             return False
         self.types[topic] = msgtype
         self.qos[topic] = [bag_qos(p.qos_profile) for p in self.get_publishers_info_by_topic(topic)]

@@ -64,6 +64,7 @@ class SensorBridge(Node):
         self.truth = TruthStream(m.element_names, m.cab_pts, m.rest_force, epoch_ns=epoch)
 
         self.input = StreamInput(self, TRUTH_BUNDLE, truth_channels(m.element_names))
+        self.input.route()
         qos = sample_stream_qos(cfg.sensors.daq_rate_hz)
         self.rig = StreamPublishers(self, RIG_BUNDLE, {t: (self.create_publisher(ros_type(mt), t, qos), mt)
                                                        for t, mt in rig_channels(self.run_info["layout"]).items()},

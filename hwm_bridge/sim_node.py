@@ -122,12 +122,13 @@ class SimNode(Node):
         self.run_min: dict[str, float] = {}
 
         self.truth_topics = truth_channels(self.model.element_names)
+        self.scene = ScenePublisher(self, Scene.from_model(self.cfg, self.model))
         rates = {CLOCK: tick, STABILITY: p["stability_rate_hz"]}
-        streams = {t: (self.create_publisher(ros_type(m), t, sample_stream_qos(rates.get(t, rate))), m)
+        streams = {t: self.scene.streams.get(t) or
+                   (self.create_publisher(ros_type(m), t, sample_stream_qos(rates.get(t, rate))), m)
                    for t, m in truth_bundle_channels(self.model.element_names).items()}
         self.streams = StreamPublishers(self, TRUTH_BUNDLE, streams, sample_stream_qos(tick))
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, stream_qos(10))
-        self.scene = ScenePublisher(self, Scene.from_model(self.cfg, self.model))
         self.create_subscription(JointState, DAMPER_COMMAND, self._on_command, stream_qos(), raw=True)
         self.create_subscription(TimeReference, PROGRESS, self._on_progress, progress_qos())
         self.outbox = Outbox()
@@ -286,8 +287,8 @@ class SimNode(Node):
             self.get_logger().warning(f"{self.watchdog.describe()}: dampers fall back to passive")
         self.sim.set_damper_commands(self.actuator.apply(commands, dt))
         truth = self.sim.advance(n)
-        self.scene.publish(truth, self.epoch_ns)
         parts = [(s.topic, s.payload) for s in truth_series(truth, epoch_ns=self.epoch_ns)]
+        parts += self.scene.parts(truth, self.epoch_ns)
         parts += [(STABILITY, self._stability(truth)), (CLOCK, [clock_cdr(self._stamp(truth.t[-1]))])]
         self.streams.put(self.outbox, parts)
         complete = self.outbox.flush()

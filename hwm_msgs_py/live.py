@@ -31,10 +31,14 @@ from .topics import (
     DIAGNOSTIC_ARRAY,
     DRUM_STATE,
     JOINT_STATE,
+    MARKER_ARRAY,
+    MARKERS,
     POSE_STAMPED,
     RIG_DRUM,
     RIG_LVDT,
     STABILITY,
+    TF,
+    TF_MESSAGE,
     TUB_ACCEL,
     TUB_POSE,
     TUB_TWIST,
@@ -67,8 +71,9 @@ def truth_channels(element_names: Sequence[str]) -> dict[str, str]:
 
 def truth_bundle_channels(element_names: Sequence[str]) -> dict[str, str]:
     """Topic -> type of everything in sim_node's bundle (:data:`~hwm_msgs_py.bundle.TRUTH_BUNDLE`): the
-    truth topics, the stability diagnostics and /clock."""
-    return {**truth_channels(element_names), STABILITY: DIAGNOSTIC_ARRAY, CLOCK: CLOCK_MSG}
+    truth topics, /tf, the markers, the stability diagnostics and /clock (last: state before the tick)."""
+    return {**truth_channels(element_names), TF: TF_MESSAGE, MARKERS: MARKER_ARRAY, STABILITY: DIAGNOSTIC_ARRAY,
+            CLOCK: CLOCK_MSG}
 
 
 class ColumnDecoder:

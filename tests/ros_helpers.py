@@ -52,7 +52,10 @@ class NodeProcess:
         self.name = name or module
         self.log_path = workdir / f"{self.name}.log"
         self._log = open(self.log_path, "w")
-        self.proc = subprocess.Popen([sys.executable, "-m", f"hwm_bridge.{module}", *ros_args(params)],
+        # HWM_PROFILE_DIR: each node under cProfile, its statistics in <dir>/<name>.prof at exit
+        profile = env.get("HWM_PROFILE_DIR")
+        runner = ["-m", "cProfile", "-o", str(Path(profile) / f"{self.name}.prof")] if profile else []
+        self.proc = subprocess.Popen([sys.executable, *runner, "-m", f"hwm_bridge.{module}", *ros_args(params)],
                                      cwd=workdir, env=env, stdout=self._log, stderr=subprocess.STDOUT)
 
     def log(self) -> str:

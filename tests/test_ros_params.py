@@ -120,13 +120,18 @@ def test_sample_streams_are_offered_reliable_keep_last(graph):
     from rclpy.qos import HistoryPolicy, ReliabilityPolicy
 
     from hwm_bridge.sensor_bridge import SensorBridge
+    from hwm_msgs_py.bundle import RIG_BUNDLE, TRUTH_BUNDLE
+    from hwm_msgs_py.topics import MARKERS
 
     sim = graph["sim"]
     bridge = SensorBridge()
-    pubs = [*sim.truth_pubs.values(), sim.clock_pub, sim.stab_pub, graph["ctl"].cmd_pub, *bridge.rig_pubs.values()]
-    offered = {pub.topic_name: pub.qos_profile for pub in pubs}
+    pubs = [*sim.streams.pubs.values(), sim.streams.bundle, graph["ctl"].cmd_pub, *bridge.rig.pubs.values(),
+            bridge.rig.bundle]
+    # the markers are a 30 Hz picture for 3D views, keep-last 10; /tf is absent without tf2_msgs
+    offered = {pub.topic_name: pub.qos_profile for pub in pubs if pub is not None and pub.topic_name != MARKERS}
     bridge.destroy_node()
     for topic, qos in offered.items():
         assert (qos.history, qos.reliability) == (HistoryPolicy.KEEP_LAST, ReliabilityPolicy.RELIABLE), topic
         assert qos.depth >= 100, topic
-    assert sim.truth_pubs["/hwm/tub/pose"].qos_profile.depth == 5000     # 5 s at 1 kHz
+    assert offered["/hwm/tub/pose"].depth == 5000 and offered["/rig/lvdt"].depth == 5000   # 5 s at 1 kHz
+    assert offered[TRUTH_BUNDLE].depth == offered[RIG_BUNDLE].depth == 500                 # 5 s of 10 ms batches

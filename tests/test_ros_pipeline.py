@@ -14,6 +14,7 @@ from msgs_fixtures import invalid_ros_names
 from ros_helpers import Monitor, NodeProcess, SlowSubscriber, stop_all, use_domain
 
 from hwm_bridge.bringup import missing_tail, stream_topics
+from hwm_bridge.scene_publisher import MARKER_RATE_HZ
 from hwm_msgs_py.convert import stamps_ns
 from hwm_msgs_py.rig_reader import list_topics, read_rig_bag, read_topics
 from hwm_msgs_py.topics import RUN_INFO, TF_STATIC, TUB_POSE
@@ -96,22 +97,23 @@ def test_viewer_layouts_name_what_a_live_bag_holds(live_bag):
     assert missing_references(live_bag["bag"]) == []
 
 
-def test_tf_goes_out_live_and_into_the_bag(live_bag):
+def test_tf_goes_out_live(live_bag):
     if live_bag["tf2"] is None:
         pytest.skip("no C compiler here to build tf2_msgs: /tf cannot be published live")
     got = live_bag["tf_received"]
     assert got and {t.child_frame_id for m in got for t in m.transforms} == {"hwm_tub", "hwm_drum"}
+
+
+def test_the_bag_has_every_tf_sample_and_it_is_the_tub_pose(live_bag):
+    # the recorder takes /tf from sim_node's bundle, with or without tf2_msgs installed
     data = read_topics(live_bag["bag"], ["/tf", TUB_POSE])
     tf, pose = data["/tf"].columns, data[TUB_POSE].columns
-    # /tf is a viewer stream (keep-last, never holds the simulation back): a recorder that falls
-    # behind may miss samples; each one recorded is the tub pose of its stamp, logged at that stamp
     stamps, pose_ns = stamps_ns(tf, "transforms[0].header.stamp"), stamps_ns(pose)
-    assert len(pose_ns) == int(DURATION * 1000) and len(stamps) >= 0.9 * len(pose_ns)
-    at = np.searchsorted(pose_ns, stamps)
-    np.testing.assert_array_equal(pose_ns[at], stamps)
+    assert len(pose_ns) == int(DURATION * 1000)
+    np.testing.assert_array_equal(stamps, pose_ns)
     np.testing.assert_array_equal(data["/tf"].log_ns, stamps)
     for a in "xyz":
-        np.testing.assert_array_equal(tf[f"transforms[0].transform.translation.{a}"], pose[f"pose.position.{a}"][at])
+        np.testing.assert_array_equal(tf[f"transforms[0].transform.translation.{a}"], pose[f"pose.position.{a}"])
 
 
 def test_recorded_rig_equals_offline_run(live_bag):
@@ -148,7 +150,12 @@ def test_bag_is_a_contract_bag_readable_without_ros(live_bag):
     assert topics == list_topics_counts(bag)
     assert topics[RUN_INFO] == 1 and topics[TF_STATIC] == 1
     assert "/rig/accel_1" in topics and "/rig/accel/1" not in topics
-    assert topics["/rig/lvdt"] == topics["/hwm/tub/pose"] == int(DURATION * 1000)
+    assert topics["/rig/lvdt"] == topics["/hwm/tub/pose"] == topics["/tf"] == int(DURATION * 1000)
+    # every marker sim_node made, from its bundle: one per 1/30 s rounded up to the next 1 ms sample
+    markers = read_topics(bag, ["/hwm/markers"])["/hwm/markers"].log_ns
+    step = int(np.ceil(1e3 / MARKER_RATE_HZ)) * 1_000_000
+    assert markers[0] == EPOCH + 1_000_000 and set(np.diff(markers)) == {step}
+    assert markers[-1] > EPOCH + int(DURATION * 1e9) - step
     assert topics["/hwm/dampers/command"] > 0
 
 
@@ -201,7 +208,8 @@ def test_record_play_record_gives_the_same_messages(live_bag, tmp_path):
         assert "not replaying /tf_static" in player.log()   # tf2_msgs is not in the PyPI wheels: said, not hidden
     a = read_topics(live_bag["bag"])
     b = read_topics(again)
-    replayed = {t for t in a if t != "/clock"}          # the player publishes its own clock
+    # the player publishes its own clock, and leaves out (and names) a type it cannot publish here
+    replayed = {t for t in a if t != "/clock" and f"not replaying {t}:" not in player.log()}
     assert replayed <= set(b)
     for topic in sorted(replayed):
         assert b[topic].raw == a[topic].raw, topic
