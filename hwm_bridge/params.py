@@ -87,7 +87,8 @@ SIM_NODE = (
           "to passive (s)", 0.001, 60.0, run_time=True),
     Param("stability_rate_hz", 10.0, "cabinet stability diagnostics per simulated second (each holds the "
           "minimum margins since the last)", 0.1, 1000.0),
-    Param(_WAIT, 0, "before the first step, wait until every truth topic has this many subscribers", 0, 100),
+    Param(_WAIT, 0, "before the first step, wait until every truth topic has this many subscribers (one of "
+          "/hwm_sim/truth_bundle counts for each)", 0, 100),
     replace(_WAIT_TIMEOUT, run_time=True),
 )
 
@@ -104,7 +105,8 @@ SENSOR_BRIDGE = (
     Param("start_time_ns", 0, "run_info.start_time_ns: sim_node's start_time_ns (0 = the wall clock at start); "
           "rig stamps equal the truth stamps either way", 0, 2**62),
     Param("tick_rate_hz", 100.0, f"{_TICK}: arrived truth is processed", 1.0, 1000.0),
-    Param(_WAIT, 0, "hold rig data back until every rig topic has this many subscribers", 0, 100),
+    Param(_WAIT, 0, "hold rig data back until every rig topic has this many subscribers (one of "
+          "/hwm_sim/rig_bundle counts for each)", 0, 100),
     _WAIT_TIMEOUT,
 )
 

@@ -122,6 +122,9 @@ class StampAligner:
             self._raw[topic] = []
             ns = stamps_ns(cols)
             old = self._pending[topic]
+            if (old is None or not len(old[0])) and ns[0] > self._released and bool(np.all(ns[1:] > ns[:-1])):
+                self._pending[topic] = (ns, cols)       # in order and new: what one publisher sends
+                continue
             if old is not None:
                 ns = np.concatenate([old[0], ns])
                 cols = {k: np.concatenate([old[1][k], v]) for k, v in cols.items()}
@@ -137,6 +140,13 @@ class StampAligner:
         pending = {t: p for t, p in self._pending.items() if p is not None and len(p[0])}
         if len(pending) < len(self._pending):
             return None
+        first_ns = next(iter(pending.values()))[0]
+        if all(np.array_equal(ns, first_ns) for ns, _ in pending.values()):
+            # every topic delivered the same stamps (a bundle does): all of it goes out as it is
+            for topic in pending:
+                self._pending[topic] = None
+            self._released = max(self._released, int(first_ns[-1]))
+            return first_ns, {t: cols for t, (_, cols) in pending.items()}
         bound = min(int(ns[-1]) for ns, _ in pending.values())
         stamps = [ns[ns <= bound] for ns, _ in pending.values()]
         common = stamps[0]
