@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -24,12 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
+from hwm_bridge.environment import RUN_DEFAULTS, apply_defaults
 from hwm_bridge.errors import NodeError
 from hwm_sim.core.arguments import DURATION_S, SEED, SPEED_RPM, number
 from hwm_sim.core.errors import HwmError
 
-# the settings the PyPI wheels need, unless the user chose otherwise
-_ENV_DEFAULTS = {"RMW_IMPLEMENTATION": "rmw_fastrtps_cpp", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
 # after the simulation ends, how long (wall) the recorder may take to get the last samples: a
 # sample lost on the way is repaired after the writer's next heartbeat, up to 3 s later
 _DRAIN_LIMIT_S = 20.0
@@ -119,8 +117,7 @@ def run_main(args) -> int:
     from hwm_sim.core.outputs import StagedOutput
     from hwm_sim.core.progress import Progress
 
-    for key, value in _ENV_DEFAULTS.items():
-        os.environ.setdefault(key, value)
+    apply_defaults(RUN_DEFAULTS)
     t0 = time.perf_counter()
     try:
         plan = _plan(args)

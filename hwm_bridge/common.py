@@ -35,6 +35,7 @@ from hwm_msgs_py.live import PROGRESS
 from hwm_msgs_py.topics import CLOCK
 from hwm_sim.core.errors import HwmError
 
+from .environment import PUBLICATION_MODE, apply_defaults
 from .errors import NodeError
 from .params import Param
 
@@ -452,6 +453,7 @@ def spin_nodes(nodes: Sequence[Node], on_exit: Callable[[], None] | None = None)
 def node_main(factory: Callable[[list[str]], Node], args: Sequence[str] | None = None) -> int:
     """Entry point body of a single-node executable."""
     argv = list(sys.argv if args is None else args)
+    apply_defaults(PUBLICATION_MODE)
     rclpy.init(args=argv)
     try:
         node = factory(argv)
