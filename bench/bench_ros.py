@@ -135,7 +135,8 @@ def run_graph(work: Path, domain: int, duration: float, rtf: float, with_consume
         with BagReplay(bag) as b:
             counts = {t: i.count for t, i in b.topics.items()}
         expected = int(round(duration * 1000))
-        data = {t: n for t, n in counts.items() if t in stream_topics(load_config())}
+        # every per-sample stream, and /tf (in sim_node's bundle, so recorded even without tf2_msgs)
+        data = {t: n for t, n in counts.items() if t in [*stream_topics(load_config()), "/tf"]}
         out["recorded_topics"] = len(data)
         out["recorder_completeness"] = min(n / expected for n in data.values())
         out["recorded_min_max"] = [min(data.values()), max(data.values()), expected]

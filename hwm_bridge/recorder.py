@@ -2,9 +2,12 @@
 rosbag2 MCAP bag per the contract, as the CDR bytes that arrived.
 
 ``bag_path`` is checked when the node starts (it must not exist; where it would be created
-must be writable).  Subscriptions are reliable (when the publishers are), keep-all (or
-keep-last ``depth`` >= 100, the contract's minimum), transient-local where every publisher
-offers it, and each topic's offered QoS goes into the bag.  The recorder announces its
+must be writable).  sim_node's and sensor_bridge's streams are taken from their bundles
+(:mod:`hwm_msgs_py.bundle`) and written message by message under their own topics; a stream
+whose publisher sends no bundle is subscribed to as any other topic.  Subscriptions are
+reliable (when the publishers are), keep-all (or keep-last ``depth`` >= 100, the contract's
+minimum), transient-local where every publisher offers it, and each topic's offered QoS goes
+into the bag.  The recorder announces its
 progress on the sample streams, so sim_node never runs away from it (:mod:`hwm_sim.core.flow`),
 and reports a topic with more than one publisher.
 ``/rig/run_info`` is written first (with ``/tf_static`` for viewers); the bag opens once

@@ -4,8 +4,9 @@ topics out, through the same :class:`~hwm_sim.core.sensors.RigSensorModel` as ``
 of the same programme and seed carry the same readings.  A real rig driver publishes the
 same topics and replaces this node; nothing downstream can tell.
 
-It is a lossless consumer of the truth: it announces how far it has got
-(:class:`~hwm_bridge.common.ProgressReporter`) and sim_node does not run away from it.
+It is a lossless consumer of the truth, which it takes from sim_node's bundle: it announces how
+far it has got (:class:`~hwm_bridge.common.ProgressReporter`) and sim_node does not run away from
+it.  Its readings go out as a bundle per tick and, while read, topic by topic.
 """
 from __future__ import annotations
 

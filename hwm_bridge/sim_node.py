@@ -3,7 +3,10 @@
 A steady (wall) timer at ``tick_rate_hz`` advances the physics in batches of
 ``publish_rate_hz / tick_rate_hz`` samples and publishes every sample with its own stamp,
 then one /clock message at the batch's last sample: state before the clock tick, so a node
-woken by the tick finds the state of that time.  The node never runs on sim time itself.
+woken by the tick finds the state of that time.  The whole batch also goes out as one bundle
+(:mod:`hwm_msgs_py.bundle`) for the lossless consumers, and each topic message by message only
+while it has a subscriber (:class:`~hwm_bridge.common.StreamPublishers`).  The node never runs
+on sim time itself.
 
 Batches have a fixed size, so damper commands take effect at batch boundaries and a run
 with the same programme, seed and commands is the same whatever the pacing

@@ -15,9 +15,10 @@ from ros_helpers import Monitor, NodeProcess, SlowSubscriber, stop_all, use_doma
 
 from hwm_bridge.bringup import missing_tail, stream_topics
 from hwm_bridge.scene_publisher import MARKER_RATE_HZ
+from hwm_msgs_py.bundle import RIG_BUNDLE, TRUTH_BUNDLE
 from hwm_msgs_py.convert import stamps_ns
 from hwm_msgs_py.rig_reader import list_topics, read_rig_bag, read_topics
-from hwm_msgs_py.topics import RUN_INFO, TF_STATIC, TUB_POSE
+from hwm_msgs_py.topics import RIG_LVDT, RUN_INFO, TF_STATIC, TUB_POSE
 from hwm_sim.core.config import load_config
 from hwm_sim.core.pipeline import offline_run, profile_from_args
 
@@ -47,7 +48,7 @@ def live_bag(tmp_path_factory):
     # a reliable keep-all reader that cannot keep up: it must neither stall nor thin the run
     slow = SlowSubscriber("/rig/lvdt", "reliable_keep_all", env, work)
     monitor = Monitor()
-    statuses, live_topics, tf_received = [], [], []
+    statuses, live_topics, tf_received, subscribers = [], [], [], {}
     if tf2 is not None:
         # a plain rclpy subscriber of the real type, as tf2_ros's listener is
         from tf2_msgs.msg import TFMessage
@@ -55,6 +56,7 @@ def live_bag(tmp_path_factory):
     try:
         monitor.wait(lambda: monitor.sim().get("state") == "finished", 60, "the simulation to finish", procs)
         live_topics = sorted(t for t, _ in monitor.node.get_topic_names_and_types())
+        subscribers = {t: monitor.node.count_subscribers(t) for t in (TRUTH_BUNDLE, RIG_BUNDLE, TUB_POSE, RIG_LVDT)}
         statuses = [h for h in monitor.history if h[0] == "hwm_sim: sim_node"]
         # the recorder reports twice a second: done once its count stops growing
         topics, final = stream_topics(load_config()), EPOCH + int(DURATION * 1e9)
@@ -67,7 +69,8 @@ def live_bag(tmp_path_factory):
         mp.undo()
     assert rc == 0, procs[0].log()
     yield {"bag": bag, "work": work, "statuses": statuses, "recorder_log": procs[0].log(), "env": env,
-           "live_topics": live_topics, "tf_received": tf_received, "tf2": tf2, "slow_received": slow.received()}
+           "live_topics": live_topics, "subscribers": subscribers, "tf_received": tf_received, "tf2": tf2,
+           "slow_received": slow.received()}
 
 
 def _tf2_msgs(dest):
@@ -174,6 +177,12 @@ def test_a_slow_reliable_keep_all_subscriber_holds_nothing_back(live_bag):
     final = live_bag["statuses"][-1][3]
     assert int(final["held_by_full_queues"]) == 0, final
     assert 0 < live_bag["slow_received"] < int(DURATION * 1000), live_bag["slow_received"]
+
+
+def test_the_lossless_consumers_take_the_bundles_and_leave_the_topics_to_viewers(live_bag):
+    # sensor_bridge and the recorder on sim_node's bundle, control_node and the recorder on the
+    # bridge's; nobody on /hwm/tub/pose (so sim_node does not publish it), the slow reader on /rig/lvdt
+    assert live_bag["subscribers"] == {TRUTH_BUNDLE: 2, RIG_BUNDLE: 2, TUB_POSE: 0, RIG_LVDT: 1}
 
 
 def test_commands_reached_the_simulator_and_nothing_was_dropped(live_bag):
