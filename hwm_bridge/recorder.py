@@ -51,7 +51,7 @@ from hwm_msgs_py.live import (
 from hwm_msgs_py.rig_assembly import rig_channels
 from hwm_msgs_py.scene import Scene
 from hwm_msgs_py.split_bag import SplitBagWriter
-from hwm_msgs_py.topics import RUN_INFO
+from hwm_msgs_py.topics import RUN_INFO, topic_spec
 from hwm_sim.core.config import load_config
 from hwm_sim.core.model import build_model
 from hwm_sim.core.recording import DropCounter, OpenGate, TopicCount
@@ -212,6 +212,9 @@ class Recorder(Node):
             return False
         self.types[topic] = msgtype
         self.qos[topic] = [bag_qos(p.qos_profile) for p in self.get_publishers_info_by_topic(topic)]
+        if not self.qos[topic] and (spec := topic_spec(topic)) is not None:
+            # in a bundle only (/tf where tf2_msgs is missing): what the contract offers it with
+            self.qos[topic] = [spec.qos]
         self.drops.topics.setdefault(topic, TopicCount())
         self.census.add(topic)
         if self.bag is not None:
