@@ -14,9 +14,11 @@ from msgs_fixtures import invalid_ros_names
 from ros_helpers import Monitor, NodeProcess, SlowSubscriber, stop_all, use_domain
 
 from hwm_bridge.bringup import missing_tail, stream_topics
+from hwm_bridge.scene_publisher import MARKER_RATE_HZ
+from hwm_msgs_py.bundle import RIG_BUNDLE, TRUTH_BUNDLE
 from hwm_msgs_py.convert import stamps_ns
 from hwm_msgs_py.rig_reader import list_topics, read_rig_bag, read_topics
-from hwm_msgs_py.topics import RUN_INFO, TF_STATIC, TUB_POSE
+from hwm_msgs_py.topics import RIG_LVDT, RUN_INFO, TF_STATIC, TUB_POSE
 from hwm_sim.core.config import load_config
 from hwm_sim.core.pipeline import offline_run, profile_from_args
 
@@ -46,7 +48,7 @@ def live_bag(tmp_path_factory):
     # a reliable keep-all reader that cannot keep up: it must neither stall nor thin the run
     slow = SlowSubscriber("/rig/lvdt", "reliable_keep_all", env, work)
     monitor = Monitor()
-    statuses, live_topics, tf_received = [], [], []
+    statuses, live_topics, tf_received, subscribers = [], [], [], {}
     if tf2 is not None:
         # a plain rclpy subscriber of the real type, as tf2_ros's listener is
         from tf2_msgs.msg import TFMessage
@@ -54,6 +56,7 @@ def live_bag(tmp_path_factory):
     try:
         monitor.wait(lambda: monitor.sim().get("state") == "finished", 60, "the simulation to finish", procs)
         live_topics = sorted(t for t, _ in monitor.node.get_topic_names_and_types())
+        subscribers = {t: monitor.node.count_subscribers(t) for t in (TRUTH_BUNDLE, RIG_BUNDLE, TUB_POSE, RIG_LVDT)}
         statuses = [h for h in monitor.history if h[0] == "hwm_sim: sim_node"]
         # the recorder reports twice a second: done once its count stops growing
         topics, final = stream_topics(load_config()), EPOCH + int(DURATION * 1e9)
@@ -66,7 +69,8 @@ def live_bag(tmp_path_factory):
         mp.undo()
     assert rc == 0, procs[0].log()
     yield {"bag": bag, "work": work, "statuses": statuses, "recorder_log": procs[0].log(), "env": env,
-           "live_topics": live_topics, "tf_received": tf_received, "tf2": tf2, "slow_received": slow.received()}
+           "live_topics": live_topics, "subscribers": subscribers, "tf_received": tf_received, "tf2": tf2,
+           "slow_received": slow.received()}
 
 
 def _tf2_msgs(dest):
@@ -96,22 +100,23 @@ def test_viewer_layouts_name_what_a_live_bag_holds(live_bag):
     assert missing_references(live_bag["bag"]) == []
 
 
-def test_tf_goes_out_live_and_into_the_bag(live_bag):
+def test_tf_goes_out_live(live_bag):
     if live_bag["tf2"] is None:
         pytest.skip("no C compiler here to build tf2_msgs: /tf cannot be published live")
     got = live_bag["tf_received"]
     assert got and {t.child_frame_id for m in got for t in m.transforms} == {"hwm_tub", "hwm_drum"}
+
+
+def test_the_bag_has_every_tf_sample_and_it_is_the_tub_pose(live_bag):
+    # the recorder takes /tf from sim_node's bundle, with or without tf2_msgs installed
     data = read_topics(live_bag["bag"], ["/tf", TUB_POSE])
     tf, pose = data["/tf"].columns, data[TUB_POSE].columns
-    # /tf is a viewer stream (keep-last, never holds the simulation back): a recorder that falls
-    # behind may miss samples; each one recorded is the tub pose of its stamp, logged at that stamp
     stamps, pose_ns = stamps_ns(tf, "transforms[0].header.stamp"), stamps_ns(pose)
-    assert len(pose_ns) == int(DURATION * 1000) and len(stamps) >= 0.9 * len(pose_ns)
-    at = np.searchsorted(pose_ns, stamps)
-    np.testing.assert_array_equal(pose_ns[at], stamps)
+    assert len(pose_ns) == int(DURATION * 1000)
+    np.testing.assert_array_equal(stamps, pose_ns)
     np.testing.assert_array_equal(data["/tf"].log_ns, stamps)
     for a in "xyz":
-        np.testing.assert_array_equal(tf[f"transforms[0].transform.translation.{a}"], pose[f"pose.position.{a}"][at])
+        np.testing.assert_array_equal(tf[f"transforms[0].transform.translation.{a}"], pose[f"pose.position.{a}"])
 
 
 def test_recorded_rig_equals_offline_run(live_bag):
@@ -148,7 +153,12 @@ def test_bag_is_a_contract_bag_readable_without_ros(live_bag):
     assert topics == list_topics_counts(bag)
     assert topics[RUN_INFO] == 1 and topics[TF_STATIC] == 1
     assert "/rig/accel_1" in topics and "/rig/accel/1" not in topics
-    assert topics["/rig/lvdt"] == topics["/hwm/tub/pose"] == int(DURATION * 1000)
+    assert topics["/rig/lvdt"] == topics["/hwm/tub/pose"] == topics["/tf"] == int(DURATION * 1000)
+    # every marker sim_node made, from its bundle: one per 1/30 s rounded up to the next 1 ms sample
+    markers = read_topics(bag, ["/hwm/markers"])["/hwm/markers"].log_ns
+    step = int(np.ceil(1e3 / MARKER_RATE_HZ)) * 1_000_000
+    assert markers[0] == EPOCH + 1_000_000 and set(np.diff(markers)) == {step}
+    assert markers[-1] > EPOCH + int(DURATION * 1e9) - step
     assert topics["/hwm/dampers/command"] > 0
 
 
@@ -167,6 +177,12 @@ def test_a_slow_reliable_keep_all_subscriber_holds_nothing_back(live_bag):
     final = live_bag["statuses"][-1][3]
     assert int(final["held_by_full_queues"]) == 0, final
     assert 0 < live_bag["slow_received"] < int(DURATION * 1000), live_bag["slow_received"]
+
+
+def test_the_lossless_consumers_take_the_bundles_and_leave_the_topics_to_viewers(live_bag):
+    # sensor_bridge and the recorder on sim_node's bundle, control_node and the recorder on the
+    # bridge's; nobody on /hwm/tub/pose (so sim_node does not publish it), the slow reader on /rig/lvdt
+    assert live_bag["subscribers"] == {TRUTH_BUNDLE: 2, RIG_BUNDLE: 2, TUB_POSE: 0, RIG_LVDT: 1}
 
 
 def test_commands_reached_the_simulator_and_nothing_was_dropped(live_bag):
@@ -201,7 +217,8 @@ def test_record_play_record_gives_the_same_messages(live_bag, tmp_path):
         assert "not replaying /tf_static" in player.log()   # tf2_msgs is not in the PyPI wheels: said, not hidden
     a = read_topics(live_bag["bag"])
     b = read_topics(again)
-    replayed = {t for t in a if t != "/clock"}          # the player publishes its own clock
+    # the player publishes its own clock, and leaves out (and names) a type it cannot publish here
+    replayed = {t for t in a if t != "/clock" and f"not replaying {t}:" not in player.log()}
     assert replayed <= set(b)
     for topic in sorted(replayed):
         assert b[topic].raw == a[topic].raw, topic
