@@ -22,7 +22,7 @@ from hwm_msgs_py.contract import validate_run_info
 from hwm_msgs_py.errors import ContractError
 from hwm_msgs_py.live import DAMPER_COMMAND, RigStream, command_cdr
 from hwm_msgs_py.topics import RUN_INFO
-from hwm_sim.core.control import ControllerError, available_controllers, load_controller
+from hwm_sim.core.control import ControllerError, available_controllers, load_compiled_laws, load_controller
 
 from .common import (
     Outbox,
@@ -76,6 +76,7 @@ class ControlNode(Node):
         self.outbox = Outbox()
         self.create_timer(1.0 / p["tick_rate_hz"], self._tick, clock=steady_clock())
         self.create_timer(1.0, self._route, clock=steady_clock())
+        load_compiled_laws()
         self.get_logger().info(f"controller {name!r}; installed: {', '.join(sorted(self.classes))}; "
                                f"waiting for {RUN_INFO}")
 

@@ -22,7 +22,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from hwm_sim.core.control.law_kernel import MAT_COLS, STATE_SIZE, run_law
+from hwm_sim.core.control.law_kernel import LAW_PASSIVE, MAT_COLS, STATE_SIZE, run_law
 from hwm_sim.core.errors import CoreError
 from hwm_sim.core.samples import RigSamples
 
@@ -131,6 +131,14 @@ class CompiledController(Controller):
         if np.isnan(out).all():
             return None
         return {name: float(v) for name, v in zip(self.dampers, out) if not math.isnan(v)}
+
+
+def load_compiled_laws() -> None:
+    """Load (or, on a fresh install, compile) the built-in laws' kernel now: a node that met it
+    first in a live run would hold its dampers for the seconds numba takes, and a node stopped
+    then never stores the compiled code, so every run would pay it again."""
+    run_law(LAW_PASSIVE, np.zeros(0), np.zeros((0, MAT_COLS)), np.zeros(STATE_SIZE), np.zeros(0, np.int64),
+            np.zeros((0, 2)), np.zeros((0, 4, 3)), np.zeros(0), np.zeros(0), 0, 0, np.empty(0))
 
 
 def available_controllers() -> dict[str, EntryPoint]:
