@@ -182,3 +182,17 @@ def test_reports_name_the_final_folder_not_the_staging_one(tmp_path, monkeypatch
     assert seen == [str(final / "clean" / "cases" / "000" / "data")]
     for name in ("results.jsonl", "benchmark.json"):
         assert ".partial" not in (staging / "clean" / name).read_text()
+
+
+def test_an_interrupted_run_starts_no_more_cases():
+    import time
+
+    from hwm_sim.apps.diagnosis.benchmark import _CasePool
+
+    t0 = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt), _CasePool(max_workers=1) as pool:
+        cases = pool.map(time.sleep, [0.5] * 20)
+        next(cases)
+        raise KeyboardInterrupt
+    # a plain pool runs all 20 (10 s) before letting go
+    assert time.perf_counter() - t0 < 5

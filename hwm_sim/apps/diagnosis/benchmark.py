@@ -335,13 +335,22 @@ def _finished_cases(path: Path, seed: int, hidden: list[list[str]], ids: list[st
     return done
 
 
+class _CasePool(ProcessPoolExecutor):
+    """Processes for the cases; an interrupted run cancels the cases not yet started (a plain
+    pool would run every one of them before letting go)."""
+
+    def __exit__(self, exc_type, exc, tb):
+        self.shutdown(wait=True, cancel_futures=exc_type is not None)
+        return False
+
+
 def _mapper(jobs: int, scheduler: str | None):
     """Cases in parallel processes, or as tasks of a Dask cluster."""
     if scheduler:
         from hwm_sim.apps.diagnosis import dask_client
         client = dask_client(scheduler)
         return client, lambda fn, items: (f.result() for f in client.map(fn, items, pure=False))
-    pool = ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=get_context("spawn"))
+    pool = _CasePool(max_workers=max(1, jobs), mp_context=get_context("spawn"))
     return pool, pool.map
 
 
