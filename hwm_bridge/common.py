@@ -261,7 +261,10 @@ class StreamInput:
             self.polled.add(self.bundle_topic, UInt8MultiArray, stream_qos())
         new = []
         for topic, msgtype in self.channels.items():
-            if topic in self.direct or topic in self.untakeable:
+            # a topic that came in a bundle has a bundling producer: taking it directly too, when
+            # the graph shows the bundle's sender late or gone (a node shutting down), would
+            # record its samples twice
+            if topic in self.direct or topic in self.untakeable or topic in self.bundled:
                 continue
             nodes = {_node_name(i) for i in self.node.get_publishers_info_by_topic(topic)}
             if not nodes or nodes <= senders:
