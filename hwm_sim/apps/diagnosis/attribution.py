@@ -334,8 +334,7 @@ class Diagnosis:
         lo = np.array([q.lo - q.null for q in params]) / span
         hi = np.array([q.hi - q.null for q in params]) / span
         jac = f.jac * span[None, :]
-        zeros = np.zeros(self.tolerance.members)
-        dev = np.stack([self.tolerance.deviations.get(k, zeros) for k in t.keys], axis=1)
+        dev = self.tolerance.matrix(t.keys)
         rng = np.random.default_rng(SEED)
         best = 0.0
         for d in dev:
@@ -514,8 +513,7 @@ class Diagnosis:
         t = self.t_train
         if f.jac is None or not len(f.x) or f.jac.shape[0] != len(t.keys):
             return np.zeros(len(f.x))
-        zeros = np.zeros(self.tolerance.members)
-        dev = np.stack([self.tolerance.deviations.get(k, zeros) for k in t.keys], axis=1) / t.sigma
+        dev = self.tolerance.matrix(t.keys) / t.sigma
         shifts = dev @ np.linalg.pinv(f.jac).T
         return np.sqrt(np.mean(shifts ** 2, axis=0))
 

@@ -54,7 +54,7 @@ class Tolerance:
         a draw of the noise, in units of noise and the other members' tolerance (leave-one-out)."""
         if not target.keys:
             return math.nan
-        dev = np.stack([self.deviations.get(k, np.zeros(self.members)) for k in target.keys], axis=1)
+        dev = self.matrix(target.keys)
         dev2 = dev ** 2
         rng = np.random.default_rng(SEED)
         stats = []
@@ -63,6 +63,11 @@ class Tolerance:
             r = (dev[i] + target.noise * rng.standard_normal(len(target.keys))) / np.sqrt(target.noise ** 2 + tol2)
             stats.append(statistic(target, r))
         return float(np.percentile(stats, QUANTILE))
+
+    def matrix(self, keys) -> np.ndarray:
+        """(members, len(keys)) deviations of ``keys`` (zeros for a key the ensemble lacks)."""
+        zeros = np.zeros(self.members)
+        return np.stack([self.deviations.get(k, zeros) for k in keys], axis=1)
 
     @property
     def members(self) -> int:
