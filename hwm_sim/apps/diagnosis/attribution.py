@@ -11,7 +11,7 @@
    Significant when, after a Holm correction over the candidates, both the fit-run and the
    validation improvement over the baseline pass an F test, the validation gap shrinks
    by at least ``MIN_GAIN`` beyond the baseline's, and the fit-run gain beats what the
-   candidate gains on model form alone (:meth:`Diagnosis._model_form_gain`).  An effect whose
+   candidate gains on model form alone (:meth:`Diagnosis._model_form_gains`, :func:`model_form_bar`).  An effect whose
    fitted parameters sit at their null is never named.  Candidates whose validation fit cannot be told from the
    best's (F test at ``AMBIGUITY_P``) are reported together as ambiguous.
 5. Forward selection: only while the chosen effect leaves a validation residual beyond noise
@@ -20,7 +20,9 @@
 6. The selected model (and the baseline alone) is refitted on all training runs; its
    parameters carry the standard error of that fit combined with how far model form moves
    them (:meth:`Diagnosis._model_form_stderr`).  The test runs then give the reported
-   before/after and the verdict status (:class:`Verdict`).
+   before/after and the verdict status (:class:`Verdict`); they confirm the selection or
+   refute it (effects that do not shrink the test-run gap beyond recalibration by ``MIN_GAIN``
+   are not named), never make it.
 """
 from __future__ import annotations
 
@@ -31,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import lsq_linear
 from scipy.stats import f as f_dist
+from scipy.stats import norm
 
 from hwm_sim.apps.diagnosis.effects import EffectError
 from hwm_sim.apps.diagnosis.effects.builtin import Recalibration
@@ -52,6 +55,8 @@ BOOTSTRAP = 200
 AT_BOUND = 1e-3
 # reported parameter interval: +- this many standard errors
 INTERVAL_SE = 2.0
+# family-wise chance that some candidate beats the model-form gate on pure model form
+MODEL_FORM_ALPHA = 0.05
 STATUSES = ("no_gap", "explained", "partially_explained", "unexplained")
 
 
@@ -160,9 +165,15 @@ class Candidate:
     gain: float                      # 1 - validation gap / the reference model's
     at_null: bool
     fit_gain: float                  # 1 - fit-run gap / the reference model's
-    model_form_gain: float           # the largest fit-run gain on a model-form member alone
+    model_form_gains: np.ndarray     # its fit-run gain on each model-form member alone
+    model_form_bar: float = math.inf  # what fit_gain must beat (:func:`model_form_bar`)
     p_adjusted: float = 1.0
     significant: bool = False
+
+    @property
+    def model_form_gain(self) -> float:
+        """The largest gain on a model-form member alone."""
+        return float(np.max(self.model_form_gains)) if len(self.model_form_gains) else 0.0
 
     @property
     def name(self) -> str:
@@ -221,6 +232,8 @@ class Verdict:
     statistic_after: float
     threshold: float                  # "explained" when the statistic is at most this
     residual: list[dict]              # where the test residual after the effects lies
+    not_confirmed: list[str]          # selected on the validation runs, refuted by the test runs
+    selection_test_gain: float        # 1 - tolerance gap with the selected effects / recalibrated only
 
 
 @dataclass
@@ -250,6 +263,19 @@ class Result:
     notes: list[str]
     simulations: int
     seconds: float
+
+
+def model_form_bar(gains: np.ndarray, contenders: int) -> float:
+    """The fit-run gain a candidate must beat to be more than model form: the upper
+    ``1 - MODEL_FORM_ALPHA / contenders`` quantile of its gains on the members (normal fit of
+    their mean and spread; Bonferroni over the candidates judged together), and never less than
+    the largest member gain.  The bare largest of 24 members is a 1-in-25 bar for one
+    candidate; with every candidate judged at once, some candidate clears it far more often (the
+    nuisance tier's null data sets at seed 91217: 3 of 5 named an effect)."""
+    if not len(gains):
+        return 0.0
+    z = float(norm.isf(MODEL_FORM_ALPHA / max(1, contenders)))
+    return max(float(np.max(gains)), float(np.mean(gains) + z * np.std(gains, ddof=1 if len(gains) > 1 else 0)))
 
 
 def _quiet(msg: str) -> None:
@@ -316,10 +342,10 @@ class Diagnosis:
                          p_val=_f_pvalue(chi2_v0, chi2_v, p_extra, len(r_val)), val_gap=gap(r_val),
                          gain=1.0 - gap(r_val) / max(gap(ref_val), 1e-300), at_null=at_null,
                          fit_gain=1.0 - math.sqrt(f.chi2 / max(ref_fit.chi2, 1e-300)),
-                         model_form_gain=self._model_form_gain(f, len(f.x) - len(own)))
+                         model_form_gains=self._model_form_gains(f, len(f.x) - len(own)))
 
-    def _model_form_gain(self, f: Fit, n_ref: int) -> float:
-        """The largest fit-run gain the last effect of ``f`` achieves when the data are one
+    def _model_form_gains(self, f: Fit, n_ref: int) -> np.ndarray:
+        """The fit-run gain the last effect of ``f`` achieves when the data are one
         tolerance-ensemble member (its deviation from the nominal replay plus a draw of the
         noise) instead of the rig's: the gap of the reference model (``f``'s first ``n_ref``
         parameters) against that of the whole, each a bounded linear least-squares fit through
@@ -328,7 +354,7 @@ class Diagnosis:
         for independent noise, cannot tell that share from a real effect, this can."""
         t = self.t_fit
         if f.jac is None or f.jac.shape != (len(t.keys), len(f.x)) or n_ref >= len(f.x):
-            return 0.0
+            return np.zeros(0)
         params = [q for _, q in f.spec.params()]
         span = np.array([q.hi - q.lo for q in params])
         lo = np.array([q.lo - q.null for q in params]) / span
@@ -336,23 +362,24 @@ class Diagnosis:
         jac = f.jac * span[None, :]
         dev = self.tolerance.matrix(t.keys)
         rng = np.random.default_rng(SEED)
-        best = 0.0
+        gains = []
         for d in dev:
             r = (d + t.noise * rng.standard_normal(len(t.keys))) / t.sigma
             ref = lsq_linear(jac[:, :n_ref], -r, bounds=(lo[:n_ref], hi[:n_ref])) if n_ref else None
             chi2_ref = float(np.sum((r + jac[:, :n_ref] @ ref.x) ** 2)) if ref is not None else float(r @ r)
             whole = lsq_linear(jac, -r, bounds=(lo, hi))
             chi2 = float(np.sum((r + jac @ whole.x) ** 2))
-            best = max(best, 1.0 - math.sqrt(chi2 / max(chi2_ref, 1e-300)))
-        return best
+            gains.append(1.0 - math.sqrt(chi2 / max(chi2_ref, 1e-300)))
+        return np.array(gains)
 
     @staticmethod
     def _judge(scored: list[Candidate]) -> None:
         adjusted = holm([s.p for s in scored]) if scored else []
         for s, p in zip(scored, adjusted):
             s.p_adjusted = p
+            s.model_form_bar = model_form_bar(s.model_form_gains, len(scored))
             s.significant = bool(p < ALPHA and s.gain >= MIN_GAIN and not s.at_null
-                                 and s.fit_gain > s.model_form_gain)
+                                 and s.fit_gain > s.model_form_bar)
 
     def _polish(self, scored: list[Candidate], ref_fit: Fit, ref_val: np.ndarray) -> list[Candidate]:
         """Refit the leading candidates (by validation gap) from where screening left them."""
@@ -418,7 +445,7 @@ class Diagnosis:
         ranked = sorted(scored, key=lambda s: s.val_gap)
         for s in ranked:
             self.log(f"  {s.name:<22} validation gap {s.val_gap:.3g}  p {s.p_adjusted:.2g}  fit-run gain "
-                     f"{s.fit_gain:.2f} (model form alone {s.model_form_gain:.2f})"
+                     f"{s.fit_gain:.2f} (model form alone up to {s.model_form_gain:.2f}, bar {s.model_form_bar:.2f})"
                      f"{'  significant' if s.significant else ''}{'  (at its null)' if s.at_null else ''}")
         val_threshold = self.val_threshold = self.tolerance.threshold(self.t_val)
         selected, ambiguous, second_ambiguous, second = [], [], [], []
@@ -458,46 +485,52 @@ class Diagnosis:
         t_test = self.t_test
         nominal_test, recal_test, final_test = (evaluate(self.replayer, t_test, parts, self.workers)
                                                 for parts in ([], recal_fit.parts, final_fit.parts))
+        threshold = self.tolerance.threshold(t_test)
+        tol_recal = gap(recal_test)
+        gain = 1.0 - gap(final_test) / max(tol_recal, 1e-300)
+        # the test runs confirm or refute the selection, they never make it: effects that do not
+        # shrink the test-run gap beyond recalibration as much as selection demanded on the
+        # validation runs are not named, and the calibrated model is the recalibrated one
+        rejected = list(selected) if selected and not gain >= MIN_GAIN else []
+        if rejected:
+            selected, ambiguous, second_ambiguous = [], [], []
+            final_fit, final_test = recal_fit, recal_test
         nominal_all = evaluate(self.replayer, self.t_test_all, [], self.workers)
         final_all = evaluate(self.replayer, self.t_test_all, final_fit.parts, self.workers)
         nominal_map = evaluate(self.replayer, self.t_map, [], self.workers)
         final_map = evaluate(self.replayer, self.t_map, final_fit.parts, self.workers)
-        threshold = self.tolerance.threshold(t_test)
         se_form = self._model_form_stderr(final_fit)
         params = [NamedParam(e.id, q.name, float(v), float(math.hypot(se, sf)), q.lo, q.hi, q.null)
                   for (e, q), v, se, sf in zip(final_fit.spec.params(), final_fit.x, final_fit.stderr, se_form)
                   if e.id in selected]
         before, recal_gap, after = (gap(t_test.in_noise_floors(r)) for r in (nominal_test, recal_test, final_test))
-        tol_recal, tol_after = gap(recal_test), gap(final_test)
+        tol_after = gap(final_test)
         stat_recal, stat_after = statistic(t_test, recal_test), statistic(t_test, final_test)
-        gain = 1.0 - tol_after / max(tol_recal, 1e-300)
         residual = localise(t_test, final_test)
         where = ", ".join(f"{e['name']} ({100 * e['share']:.0f} %)" for e in residual if e["by"] == "channel")
+        why_none = (f"{' + '.join(rejected)} won on the validation runs but shrink the test-run gap beyond "
+                    f"recalibration by {100 * gain:.0f} % (named from {100 * MIN_GAIN:.0f} %), so no effect is "
+                    "named" if rejected else "no candidate effect is significant")
         if not selected:
             if stat_recal <= threshold:
-                status, reason = "no_gap", (f"the recalibrated nominal model is within noise and the declared "
-                                            f"model-form tolerance on the test runs ({stat_recal:.3g} <= "
+                status, reason = "no_gap", (f"{why_none}; the recalibrated nominal model is within noise and the "
+                                            f"declared model-form tolerance on the test runs ({stat_recal:.3g} <= "
                                             f"{threshold:.3g})")
             else:
                 status, reason = "unexplained", (
-                    f"no candidate effect is significant, and the recalibrated nominal model leaves "
+                    f"{why_none}, and the recalibrated nominal model leaves "
                     f"{stat_recal:.3g} (noise + tolerance units; explained below {threshold:.3g}) on the test runs, "
                     f"mostly in {where}: the effects library does not explain this gap")
         elif stat_after <= threshold:
             status, reason = "explained", (f"with {' + '.join(selected)} the test-run residual is within noise and the "
                                            f"declared model-form tolerance ({stat_after:.3g} <= {threshold:.3g})")
-        elif gain >= MIN_GAIN:
+        else:
             status, reason = "partially_explained", (
                 f"{' + '.join(selected)} shrink the test-run gap beyond recalibration by {100 * gain:.0f} %, but "
                 f"{stat_after:.3g} remains (explained below {threshold:.3g}), mostly in {where}: the effects library "
                 f"does not explain the rest")
-        else:
-            status, reason = "unexplained", (
-                f"{' + '.join(selected)} won on the validation runs but shrink the test-run gap beyond "
-                f"recalibration by only {100 * gain:.0f} %; {stat_after:.3g} remains (explained below "
-                f"{threshold:.3g}), mostly in {where}: the effects library does not explain this gap")
         verdict = Verdict(status, reason, selected, ambiguous, second_ambiguous, params, before, recal_gap, after,
-                          tol_recal, tol_after, stat_recal, stat_after, threshold, residual)
+                          tol_recal, tol_after, stat_recal, stat_after, threshold, residual, rejected, gain)
         self.log(f"verdict: {status}: {reason}")
         return Result(split, self.tolerance, self.t_map, nominal_map, final_map, t_test, self.t_test_all,
                       nominal_test, recal_test, final_test, nominal_all, final_all, recal_fit, final_fit,
@@ -535,6 +568,7 @@ class Diagnosis:
         scored = self._polish(scored, base_fit, best.r_val)
         for s in scored:
             self.log(f"  + {'+'.join(s.effects):<28} validation gap {s.val_gap:.3g}  p {s.p_adjusted:.2g}  fit-run "
-                     f"gain {s.fit_gain:.2f} (model form alone {s.model_form_gain:.2f})"
+                     f"gain {s.fit_gain:.2f} (model form alone up to {s.model_form_gain:.2f}, "
+                     f"bar {s.model_form_bar:.2f})"
                      f"{'  significant' if s.significant else ''}")
         return scored

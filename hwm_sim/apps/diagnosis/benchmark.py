@@ -205,6 +205,7 @@ class CaseResult:
     seconds_generate: float
     seconds_diagnose: float
     error: str | None = None
+    not_confirmed: list[str] = dataclasses.field(default_factory=list)
 
 
 def run_case(job: CaseJob) -> CaseResult:
@@ -241,7 +242,8 @@ def run_case(job: CaseJob) -> CaseResult:
         heldout_gap_before=v.get("heldout_gap_before"), heldout_gap_after=v.get("heldout_gap_after"),
         heldout_gap_recalibrated_only=v.get("heldout_gap_recalibrated_only"),
         tolerance_gap_after=v.get("tolerance_gap_after"), tolerance_threshold=v.get("tolerance_threshold"),
-        top_localization=top, seconds_generate=t_gen, seconds_diagnose=seconds, error=error)
+        top_localization=top, seconds_generate=t_gen, seconds_diagnose=seconds, error=error,
+        not_confirmed=v.get("not_confirmed", []))
 
 
 def _covered(r: CaseResult, effect: str) -> bool:

@@ -88,11 +88,12 @@ def build_report(res, loaded, effects: dict, dataset: str, config: str, calibrat
             "shrink": 1.0 - s.val_gap / res.nominal_val_gap if res.nominal_val_gap else math.nan,
             "gain_over_recalibration": s.gain, "significant": s.significant, "at_null": s.at_null,
             "p_value": s.p_adjusted, "p_train": s.p_fit, "p_heldout": s.p_val,
-            "fit_gain": s.fit_gain, "model_form_gain": s.model_form_gain,
+            "fit_gain": s.fit_gain, "model_form_gain": s.model_form_gain, "model_form_bar": s.model_form_bar,
+            "model_form_gains": s.model_form_gains.tolist(),
         })
     second = [{"effects": list(s.effects), "heldout_gap": s.val_gap, "significant": s.significant,
                "p_value": s.p_adjusted, "gain_over_first": s.gain, "fit_gain": s.fit_gain,
-               "model_form_gain": s.model_form_gain} for s in res.second]
+               "model_form_gain": s.model_form_gain, "model_form_bar": s.model_form_bar} for s in res.second]
     recal_params, recal_errs = _params(res.recal_fit, "recalibration")
     nominal_entries = _map_entries(res.map_target, res.nominal_map)
     t = res.test_target
@@ -141,6 +142,7 @@ def build_report(res, loaded, effects: dict, dataset: str, config: str, calibrat
         "verdict": {
             "status": v.status, "reason": v.reason,
             "effects": v.effects, "ambiguous_with": v.ambiguous_with, "second_ambiguous_with": v.second_ambiguous_with,
+            "not_confirmed": v.not_confirmed, "selection_test_gain": v.selection_test_gain,
             "params": {e: d["params"] for e, d in by_effect.items()},
             "param_stderr": {e: d["stderr"] for e, d in by_effect.items()},
             "param_interval": {e: d["interval"] for e, d in by_effect.items()},
@@ -192,6 +194,9 @@ def report_md(rep: dict, plots: list[str]) -> str:
         for b in v["at_bound"]:
             lines.append(f"- **at a bound**: `{b['effect']}.{b['param']}` = {_fmt(b['value'])} sits at its "
                          f"{'lower' if b['bound'] == 'lo' else 'upper'} bound: the true value may lie beyond")
+    elif v["not_confirmed"]:
+        lines.append(f"**No effect named**: {', '.join(v['not_confirmed'])} won on the validation runs but the "
+                     "test runs do not confirm it (see the reason above).")
     else:
         lines.append("**No candidate effect is significant.**")
     lines += ["", "| test runs | gap | shrink | tolerance gap |", "|---|---:|---:|---:|",
@@ -225,12 +230,13 @@ def report_md(rep: dict, plots: list[str]) -> str:
             if cal["not_expressed"] else "") + "."]
     lines += ["", "## Candidates (fitted on the fit runs with the recalibration, scored on the validation runs)", "",
               "| effect | validation tolerance gap (16-84 %) | gain over recalibration | fit-run gain "
-              "(model form alone) | p (Holm) | significant | params |",
+              "(model form alone: largest, bar) | p (Holm) | significant | params |",
               "|---|---:|---:|---:|---:|---|---|"]
     for c in rep["candidates"]:
         lo, hi = c["heldout_gap_band"]
         lines.append(f"| {c['effect']} | {_fmt(c['heldout_gap'])} ({_fmt(lo)}-{_fmt(hi)}) | "
-                     f"{_fmt(c['gain_over_recalibration'])} | {_fmt(c['fit_gain'])} ({_fmt(c['model_form_gain'])}) | "
+                     f"{_fmt(c['gain_over_recalibration'])} | {_fmt(c['fit_gain'])} "
+                     f"({_fmt(c['model_form_gain'])}, {_fmt(c['model_form_bar'])}) | "
                      f"{c['p_value']:.2g} | "
                      f"{'yes' if c['significant'] else ('no (at its null)' if c['at_null'] else 'no')} | "
                      + ", ".join(f"{k}={_fmt(x)}" for k, x in c["params"].items()) + " |")
@@ -238,7 +244,8 @@ def report_md(rep: dict, plots: list[str]) -> str:
         lines += ["", "Second effect on top of the first:", ""]
         for s in rep["second_effect"]:
             lines.append(f"- {' + '.join(s['effects'])}: validation tolerance gap {_fmt(s['heldout_gap'])}, "
-                         f"fit-run gain {_fmt(s['fit_gain'])} (model form alone {_fmt(s['model_form_gain'])}), "
+                         f"fit-run gain {_fmt(s['fit_gain'])} (model form alone up to "
+                         f"{_fmt(s['model_form_gain'])}, bar {_fmt(s['model_form_bar'])}), "
                          f"p {s['p_value']:.2g}{', significant' if s['significant'] else ''}")
     lines += ["", f"## Where: the nominal model's gap map (top 15 of {rep['localization_total']})", "",
               "| run | regime | channel | feature | gap | rig | sim |", "|---|---|---|---|---:|---:|---:|"]

@@ -1,0 +1,91 @@
+"""The verdict's own rules, on residuals made by hand: the model-form bar a candidate must beat,
+and effects the test runs refute are not named."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hwm_sim.apps.diagnosis import attribution
+from hwm_sim.apps.diagnosis.attribution import MIN_GAIN, Diagnosis, Split, model_form_bar
+from hwm_sim.apps.diagnosis.fit import Fit, Spec
+
+
+def test_the_model_form_bar_rises_with_the_candidates_judged_together():
+    gains = np.random.default_rng(0).normal(0.2, 0.05, 24)
+    one, nine = model_form_bar(gains, 1), model_form_bar(gains, 9)
+    assert one >= gains.max() and nine > one
+    # never below the largest member, however tight the others
+    tight = np.r_[np.full(23, 0.1), 0.5]
+    assert model_form_bar(tight, 9) >= 0.5
+    assert model_form_bar(np.zeros(0), 9) == 0.0
+
+
+class _Target:
+    """Two channels of one test run, noise floor 1, tolerance 0."""
+    keys = [("r1", "steady", ch, f"order1_{i}") for ch in ("x", "y") for i in range(10)]
+    sigma = noise = np.ones(20)
+
+    def in_noise_floors(self, r):
+        return r
+
+
+class _Tolerance:
+    members = 0
+
+    def threshold(self, target):
+        return 2.0
+
+
+class _Replayer:
+    simulations = 0
+
+
+def _diagnosis(residuals: dict) -> Diagnosis:
+    d = Diagnosis.__new__(Diagnosis)
+    d.t_test = d.t_test_all = d.t_map = d.t_train = _Target()
+    d.tolerance, d.replayer, d.workers, d.log = _Tolerance(), _Replayer(), 1, lambda m: None
+    d.val_gaps, d.val_threshold = (1.0, 1.0), 1.0
+    d._residuals = residuals
+    return d
+
+
+def _fit(label: str) -> Fit:
+    return Fit(Spec([], [], {}), np.zeros(0), [label], 0.0, 20, np.zeros(0))
+
+
+@pytest.fixture
+def by_label(monkeypatch):
+    def install(residuals):
+        monkeypatch.setattr(attribution, "evaluate",
+                            lambda replayer, target, parts, workers=1: residuals[parts[0] if parts else "nominal"])
+        return _diagnosis(residuals)
+    return install
+
+
+def _verdict(d: Diagnosis):
+    split = Split([], [], [])
+    return d._result(split, _fit("recal"), _fit("final"), [], [], ["door_gasket"], [], [], 0.0).verdict
+
+
+def test_an_effect_that_does_not_help_on_the_test_runs_is_not_named(by_label):
+    # recalibration alone is within the threshold; the selected effect makes the test runs worse
+    d = by_label({"nominal": np.full(20, 10.0), "recal": np.full(20, 1.5), "final": np.full(20, 1.6)})
+    v = _verdict(d)
+    assert v.status == "no_gap" and v.effects == [] and v.not_confirmed == ["door_gasket"]
+    assert v.selection_test_gain < 0 and "door_gasket" in v.reason
+    assert v.gap_after == v.gap_recalibrated
+
+
+def test_a_refuted_effect_leaves_the_gap_unexplained_when_recalibration_does_not_close_it(by_label):
+    d = by_label({"nominal": np.full(20, 10.0), "recal": np.full(20, 5.0), "final": np.full(20, 5.0 * (1 - MIN_GAIN / 2))})
+    v = _verdict(d)
+    assert v.status == "unexplained" and v.effects == [] and v.not_confirmed == ["door_gasket"]
+
+
+def test_an_effect_the_test_runs_confirm_is_named(by_label):
+    d = by_label({"nominal": np.full(20, 10.0), "recal": np.full(20, 5.0), "final": np.full(20, 1.0)})
+    v = _verdict(d)
+    assert v.status == "explained" and v.effects == ["door_gasket"] and v.not_confirmed == []
+    d = by_label({"nominal": np.full(20, 10.0), "recal": np.full(20, 5.0), "final": np.full(20, 3.0)})
+    v = _verdict(d)
+    assert v.status == "partially_explained" and v.effects == ["door_gasket"]
