@@ -3,14 +3,13 @@
 f(V) = C0 sgn V + C1 V + C2 sgn V exp(-|V| / C3) resists the damper's extension velocity V.
 Parameter row: the ``DAMPER_*`` fields of :mod:`hwm_sim.core.layout` (C0..C3, the sgn
 regularisation speed, the clamp flag, a semi-active command and the end-mount bushing stiffness,
-0 = rigid end mounts).  ``command`` < 0 is the stock passive damper; ``command`` >= 0 makes it a semi-active
-damper whose friction level (N) the controller sets.
+0 = rigid end mounts).  ``command`` < 0 (``PASSIVE``) is the stock passive damper; ``command`` >= 0 makes it a
+semi-active damper whose friction level (N) the controller sets.  The rows are built in
+:mod:`hwm_sim.core.model`, which must not import numba (see :mod:`hwm_sim.core.kernels`).
 """
 from __future__ import annotations
 
 import math
-
-import numpy as np
 
 from hwm_sim.core.jit import njit
 from hwm_sim.core.layout import (
@@ -21,10 +20,8 @@ from hwm_sim.core.layout import (
     DAMPER_CLAMPED,
     DAMPER_COMMAND,
     DAMPER_SIGN_REG,
-    ROW_SIZE,
+    PASSIVE,
 )
-
-PASSIVE = -1.0
 
 
 @njit(cache=True, inline="always")
@@ -58,10 +55,4 @@ def damper_force(v, row):
                         row[DAMPER_CLAMPED])
 
 
-def tustin_row(law, clamped: bool | None = None) -> np.ndarray:
-    """Parameter row of a passive damper from a :class:`~hwm_sim.core.config.TustinLaw`."""
-    row = np.zeros(ROW_SIZE)
-    clamp = (law.low_speed == "clamped") if clamped is None else clamped
-    row[[DAMPER_C0, DAMPER_C1, DAMPER_C2, DAMPER_C3, DAMPER_SIGN_REG, DAMPER_CLAMPED, DAMPER_COMMAND]] = [
-        law.C0_N, law.C1_N_s_m, law.C2_N, law.C3_m_s, law.sign_regularisation_m_s, float(clamp), PASSIVE]
-    return row
+__all__ = ["PASSIVE", "damper_force", "smooth_sign", "tustin_force"]

@@ -3,7 +3,7 @@
 Fixed step because the rig is sampled at a fixed DAQ rate and because a compiled fixed
 step is what makes thousands of runs affordable; the validation compares it against
 scipy's adaptive DOP853 and step halving.  The drum is tabulated at half steps beforehand
-(``drum[:, j]`` at t0 + j dt/2, see :func:`drum_table`), so the loop never leaves
+(``drum[:, j]`` at t0 + j dt/2, see :func:`hwm_sim.core.simulator.drum_table`), so the loop never leaves
 compiled code.  ``nogil`` lets a thread pool use both cores for batches.
 """
 from __future__ import annotations
@@ -14,13 +14,6 @@ import numpy as np
 
 from hwm_sim.core.dynamics import derivatives
 from hwm_sim.core.jit import njit
-
-
-def drum_table(profile, t0: float, dt: float, n_steps: int) -> np.ndarray:
-    """(4, 2 n + 1) drum angle, speed, acceleration and the time itself at t0, t0 + dt/2, ...,
-    t0 + n dt."""
-    t = t0 + 0.5 * dt * np.arange(2 * n_steps + 1)
-    return np.vstack([*profile.sample(t), t])
 
 
 @njit(cache=True, nogil=True)

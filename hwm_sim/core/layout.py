@@ -1,5 +1,5 @@
 """The one definition of the model's flat arrays: the state vector, the body parameters and
-the parameter row of each element kind.
+the parameter row of each element kind, and the DAQ's sensor parameters.
 
 The kernels work on flat float arrays for speed; every other module (simulator, linearisation,
 controllers, diagnosis effects, plugins) addresses them through these names, never by slot
@@ -47,5 +47,13 @@ SPRING_K, SPRING_FREE_LENGTH, SPRING_K3 = 0, 1, 2
 # semi-active command level (< 0 = passive Tustin), end-mount bushing stiffness (0 = rigid)
 DAMPER_C0, DAMPER_C1, DAMPER_C2, DAMPER_C3 = 0, 1, 2, 3
 DAMPER_SIGN_REG, DAMPER_CLAMPED, DAMPER_COMMAND, DAMPER_BUSHING_K = 4, 5, 6, 7
+PASSIVE = -1.0                     # DAMPER_COMMAND of the stock passive damper
 # tie (a linear spring-damper in cabinet axes, e.g. a door gasket): stiffness x, y, z, damping x, y, z
 TIE_K, TIE_C = 0, 3                # first of three
+
+# ---- DAQ sensor parameters: the ``sp`` vector of sensors/scan_kernel.py ----------------------
+# noise sigma and resolution of the loadcells, LVDTs and accelerometers, the drum encoder's
+# angle resolution, the AC coupling's high-pass coefficient and whether it is on
+SP_LC_NOISE, SP_LC_RES, SP_LVDT_NOISE, SP_LVDT_RES, SP_ACC_NOISE, SP_ACC_RES, SP_TACH_RES, SP_HP_A, \
+    SP_HP_ON = range(9)
+SP_SIZE = 9

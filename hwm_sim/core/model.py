@@ -13,8 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hwm_sim.core.config import MachineConfig
-from hwm_sim.core.damper_law import tustin_row
-from hwm_sim.core.dynamics import derivatives
+from hwm_sim.core.kernels import derivatives
 from hwm_sim.core.layout import (
     B_CAB_C,
     B_CAB_K,
@@ -29,15 +28,25 @@ from hwm_sim.core.layout import (
     B_ZU,
     BODY_SIZE,
     DAMPER,
+    DAMPER_C0,
+    DAMPER_C1,
+    DAMPER_C2,
+    DAMPER_C3,
+    DAMPER_CLAMPED,
+    DAMPER_COMMAND,
+    DAMPER_SIGN_REG,
+    PASSIVE,
     QUAT,
     QUAT_W,
     ROW_SIZE,
     SPRING,
+    SPRING_FREE_LENGTH,
+    SPRING_K,
+    SPRING_K3,
     STATE_SIZE,
     TIE,
 )
 from hwm_sim.core.newton import solve_root
-from hwm_sim.core.spring_law import spring_row
 
 # which accelerations each model keeps: (x, y, z, rot x, rot y, rot z)
 DOF_MASKS = {
@@ -160,6 +169,23 @@ def state_from_pose(position, rotation_vector) -> np.ndarray:
     if angle > 0:
         y[QUAT_W + 1:QUAT.stop] = np.sin(angle / 2) * rv / angle
     return y
+
+
+def tustin_row(law, clamped: bool | None = None) -> np.ndarray:
+    """Parameter row of a passive damper (:mod:`hwm_sim.core.damper_law`) from a
+    :class:`~hwm_sim.core.config.TustinLaw`."""
+    row = np.zeros(ROW_SIZE)
+    clamp = (law.low_speed == "clamped") if clamped is None else clamped
+    row[[DAMPER_C0, DAMPER_C1, DAMPER_C2, DAMPER_C3, DAMPER_SIGN_REG, DAMPER_CLAMPED, DAMPER_COMMAND]] = [
+        law.C0_N, law.C1_N_s_m, law.C2_N, law.C3_m_s, law.sign_regularisation_m_s, float(clamp), PASSIVE]
+    return row
+
+
+def spring_row(k: float, free_length: float, k3: float = 0.0) -> np.ndarray:
+    """Parameter row of a spring (:mod:`hwm_sim.core.spring_law`)."""
+    row = np.zeros(ROW_SIZE)
+    row[[SPRING_K, SPRING_FREE_LENGTH, SPRING_K3]] = [k, free_length, k3]
+    return row
 
 
 def _free_lengths(cfg: MachineConfig) -> np.ndarray:

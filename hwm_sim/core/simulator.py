@@ -11,13 +11,13 @@ from dataclasses import replace
 
 import numpy as np
 
-from hwm_sim.core.damper_law import PASSIVE
-from hwm_sim.core.integrator import drum_table, integrate
+from hwm_sim.core.kernels import integrate
 from hwm_sim.core.layout import (
     CAB_DISP,
     DAMPER,
     DAMPER_COMMAND,
     OMEGA_BODY,
+    PASSIVE,
     POS,
     QUAT_XYZW,
     STATE_SIZE,
@@ -29,6 +29,13 @@ from hwm_sim.core.model import Model
 from hwm_sim.core.rotation import matrices_xyzw
 from hwm_sim.core.samples import TruthSamples
 from hwm_sim.core.spin_profile import SpinProfile
+
+
+def drum_table(profile, t0: float, dt: float, n_steps: int) -> np.ndarray:
+    """(4, 2 n + 1) drum angle, speed, acceleration and the time itself at t0, t0 + dt/2, ...,
+    t0 + n dt: what :func:`~hwm_sim.core.integrator.integrate` reads at each RK4 stage."""
+    t = t0 + 0.5 * dt * np.arange(2 * n_steps + 1)
+    return np.vstack([*profile.sample(t), t])
 
 
 class Simulator:

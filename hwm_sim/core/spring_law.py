@@ -3,14 +3,13 @@
 The thesis measured a linear spring, k = 5652 N/m (§2.3.1); ``k3`` adds an optional cubic
 hardening (> 0) or softening (< 0) term.  The geometric nonlinearity comes from the line of
 action turning with the tub, which the element geometry handles, not this law.
-Parameter row: the ``SPRING_*`` fields of :mod:`hwm_sim.core.layout` (k, free length, k3).
+Parameter row: the ``SPRING_*`` fields of :mod:`hwm_sim.core.layout` (k, free length, k3), built in
+:mod:`hwm_sim.core.model`.
 """
 from __future__ import annotations
 
-import numpy as np
-
 from hwm_sim.core.jit import njit
-from hwm_sim.core.layout import ROW_SIZE, SPRING_FREE_LENGTH, SPRING_K, SPRING_K3
+from hwm_sim.core.layout import SPRING_FREE_LENGTH, SPRING_K, SPRING_K3
 
 
 @njit(cache=True)
@@ -25,10 +24,3 @@ def spring_energy(length, row):
     """Elastic energy (J) of a spring row at ``length``."""
     stretch = length - row[SPRING_FREE_LENGTH]
     return 0.5 * row[SPRING_K] * stretch * stretch + 0.25 * row[SPRING_K3] * stretch ** 4
-
-
-def spring_row(k: float, free_length: float, k3: float = 0.0) -> np.ndarray:
-    """Parameter row of a spring."""
-    row = np.zeros(ROW_SIZE)
-    row[[SPRING_K, SPRING_FREE_LENGTH, SPRING_K3]] = [k, free_length, k3]
-    return row

@@ -12,10 +12,9 @@ from __future__ import annotations
 import numpy as np
 
 from hwm_sim.core.control.law_kernel import actuate, run_law
-from hwm_sim.core.damper_law import PASSIVE
 from hwm_sim.core.integrator import integrate
 from hwm_sim.core.jit import njit
-from hwm_sim.core.layout import CAB_DISP, DAMPER_COMMAND, OMEGA_BODY, POS, QUAT
+from hwm_sim.core.layout import CAB_DISP, DAMPER_COMMAND, OMEGA_BODY, PASSIVE, POS, QUAT
 from hwm_sim.core.sensors.scan_kernel import scan
 
 P0, Q0, W0, CAB0 = POS.start, QUAT.start, OMEGA_BODY.start, CAB_DISP.start
@@ -28,7 +27,7 @@ def run_loop(y, dt, out_every, per_chunk, n_chunks, drum, body, inertia, inertia
              out_state, out_force, out_accel, rig_lc, rig_lvdt, rig_acc, rig_angle, rig_speed, out_levels):
     """Run ``n_chunks`` control periods of ``per_chunk`` truth samples from state ``y``.
 
-    ``drum`` holds each period's drum table (see :func:`~hwm_sim.core.integrator.drum_table`);
+    ``drum`` holds each period's drum table (see :func:`~hwm_sim.core.simulator.drum_table`);
     ``act`` = (min level, max level, time constant); ``scan_ns`` the DAQ scans' stamps;
     outputs one row per truth sample (``out_*``), per scan (``rig_*``) and per period
     (``out_levels``, NaN = passive).  Returns the final state.

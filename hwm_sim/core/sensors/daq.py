@@ -11,8 +11,9 @@ import math
 import numpy as np
 
 from hwm_sim.core.config import MachineConfig
+from hwm_sim.core.kernels import scan_chunk
+from hwm_sim.core.layout import SP_SIZE
 from hwm_sim.core.samples import RigSamples, TruthSamples
-from hwm_sim.core.sensors.scan_kernel import SP_SIZE, scan_chunk
 
 
 def run_info_for(cfg: MachineConfig, run_id: str, speed_setpoint_rad_s: float, notes: str = "",

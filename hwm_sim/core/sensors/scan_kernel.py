@@ -26,11 +26,17 @@ from __future__ import annotations
 import numpy as np
 
 from hwm_sim.core.jit import njit
-
-# slots of the sensor parameter vector ``sp``
-SP_LC_NOISE, SP_LC_RES, SP_LVDT_NOISE, SP_LVDT_RES, SP_ACC_NOISE, SP_ACC_RES, SP_TACH_RES, SP_HP_A, \
-    SP_HP_ON = range(9)
-SP_SIZE = 9
+from hwm_sim.core.layout import (
+    SP_ACC_NOISE,
+    SP_ACC_RES,
+    SP_HP_A,
+    SP_HP_ON,
+    SP_LC_NOISE,
+    SP_LC_RES,
+    SP_LVDT_NOISE,
+    SP_LVDT_RES,
+    SP_TACH_RES,
+)
 
 
 @njit(cache=True, inline="always")
