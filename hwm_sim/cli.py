@@ -53,6 +53,13 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_build_kernels(args) -> int:
+    from hwm_sim.core.aot import retry_build
+
+    print(f"ahead-of-time kernels: {retry_build(log=_log)}")
+    return 0
+
+
 def cmd_summary(args) -> int:
     from hwm_msgs_py.rig_reader import read_rig_bag
 
@@ -211,6 +218,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--force", action="store_true", help="replace --out if it is a bag hwm wrote")
     _compress_argument(s)
     s.set_defaults(func=cmd_simulate)
+
+    k = sub.add_parser("build-kernels", help="compile the kernels ahead of time into the cache (what the first "
+                                            "run does when they are missing; again after a failed build)")
+    k.set_defaults(func=cmd_build_kernels)
 
     m = sub.add_parser("summary", help="Table 3.2 statistics (and plots) of any contract bag")
     m.add_argument("bag")
