@@ -11,11 +11,15 @@ machine hits every variant alike (run it under ``flock /tmp/hwm_bench.lock``):
   or of the checkout DIR (``--baseline-tree``);
 * ``rosbags``: this tree's simulation with the same messages written by a plain rosbags
   ``Writer``, one ``write()`` per message in time order (what a user of rosbags would write);
-* ``ours zstd`` / ``ours none``: this tree's ``hwm simulate --compress zstd|none``;
+* ``ours zstd`` / ``ours none``: this tree's ``hwm simulate --compress zstd|none``, on the
+  ahead-of-time kernels (hwm_sim.core.aot; built into the cache by the untimed first run);
+* ``ours, JIT``: ``ours zstd`` on numba's JIT (``HWM_SIM_KERNELS=jit``), the same code otherwise:
+  what the ahead-of-time build saves;
 * ``numba floor``: a process that only imports numpy and numba and calls one cached kernel of
-  this tree (a one-line spring law), which is what any run of the compiled kernels pays before
-  its first step (numba loads its typing and lowering registries, and they import scipy.linalg):
-  the part of the figures above that no change of ours below numba can remove.  It writes no bag.
+  this tree (a one-line spring law), which is what any run on the JIT pays before its first
+  step (numba loads its typing and lowering registries, and they import scipy.linalg);
+* ``numpy floor``: a process that only imports numpy, what every variant pays.  The floors
+  write no bag.
 
 Every bag is checked complete (metadata.yaml and the MCAP statistics agree on the message
 count), and every variant must write as many messages as the others.  Prints best and median
@@ -33,18 +37,21 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import yaml
 from mcap.reader import make_reader
 
 ROOT = Path(__file__).resolve().parent.parent
-FLOOR_NAME = "numba floor"
-
-FLOOR = """
-from hwm_sim.core.spring_law import spring_row, spring_tension
-spring_tension(1.0, spring_row(1.0, 1.0))
-"""
+FLOORS = {
+    "numba floor": """
+import numpy as np
+from hwm_sim.core.spring_law import spring_tension
+spring_tension(1.0, np.ones(8))
+""",
+    "numpy floor": "import numpy",
+}
 ROSBAGS = """
 import sys, time
 sys.path.insert(0, sys.argv[4])
@@ -72,9 +79,9 @@ def _complete(bag: Path) -> tuple[int, int]:
     return stats.message_count, sum(p.stat().st_size for p in bag.iterdir())
 
 
-def _timed(cmd: list[str], cwd: Path, pythonpath: Path) -> tuple[float, float]:
+def _timed(cmd: list[str], cwd: Path, env: dict[str, str]) -> tuple[float, float]:
     """(wall, cpu) seconds of one child process."""
-    env = {**os.environ, "PYTHONPATH": str(pythonpath)}
+    env = {**os.environ, **env}
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True)
@@ -98,6 +105,7 @@ def main() -> int:
                           else args.baseline], check=True, capture_output=True, text=True).stdout.strip()
     spin = ["--speed-rpm", str(args.speed_rpm), "--duration", str(args.duration)]
     py = sys.executable
+    load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         old = args.baseline_tree.resolve() if args.baseline_tree else tmp / "today"
@@ -105,30 +113,32 @@ def main() -> int:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(old), rev], check=True,
                            capture_output=True)
         try:
-            variants = {
-                f"today ({rev})": (lambda out: [py, "-m", "hwm_sim.cli", "simulate", "--out", out, *spin], old),
+            ours = [py, "-m", "hwm_sim.cli", "simulate", *spin]
+            this = {"PYTHONPATH": str(ROOT)}
+            variants: dict[str, tuple[Callable[[str], list[str]], Path, dict[str, str]]] = {
+                f"today ({rev})": (lambda out: [py, "-m", "hwm_sim.cli", "simulate", "--out", out, *spin], old,
+                                   {"PYTHONPATH": str(old)}),
                 "rosbags Writer": (lambda out: [py, "-c", ROSBAGS, out, str(args.speed_rpm), str(args.duration),
-                                                str(ROOT / "bench")],
-                                   ROOT),
-                "ours, zstd": (lambda out: [py, "-m", "hwm_sim.cli", "simulate", "--out", out, *spin,
-                                            "--compress", "zstd"], ROOT),
-                "ours, none": (lambda out: [py, "-m", "hwm_sim.cli", "simulate", "--out", out, *spin,
-                                            "--compress", "none"], ROOT),
-                FLOOR_NAME: (lambda out: [py, "-c", FLOOR], ROOT),
+                                                str(ROOT / "bench")], ROOT, this),
+                "ours, zstd": (lambda out: [*ours, "--out", out, "--compress", "zstd"], ROOT, this),
+                "ours, none": (lambda out: [*ours, "--out", out, "--compress", "none"], ROOT, this),
+                "ours, JIT": (lambda out: [*ours, "--out", out, "--compress", "zstd"], ROOT,
+                              {**this, "HWM_SIM_KERNELS": "jit"}),
+                **{name: ((lambda out, code=code: [py, "-c", code]), ROOT, this) for name, code in FLOORS.items()},
             }
             walls: dict[str, list[float]] = {k: [] for k in variants}
             cpus: dict[str, list[float]] = {k: [] for k in variants}
             sizes: dict[str, tuple[int, int]] = {}
-            for cmd, tree in variants.values():               # warm the numba cache of each tree
-                _timed(cmd(str(tmp / "warm")), tree, tree)
+            for cmd, tree, env in variants.values():     # warm each tree's caches (numba's, the AOT build)
+                _timed(cmd(str(tmp / "warm")), tree, env)
                 shutil.rmtree(tmp / "warm", ignore_errors=True)
             for _ in range(args.repeat):
-                for name, (cmd, tree) in variants.items():
+                for name, (cmd, tree, env) in variants.items():
                     bag = tmp / "bag"
-                    wall, cpu = _timed(cmd(str(bag)), tree, tree)
+                    wall, cpu = _timed(cmd(str(bag)), tree, env)
                     walls[name].append(wall)
                     cpus[name].append(cpu)
-                    if name != FLOOR_NAME:
+                    if name not in FLOORS:
                         sizes[name] = _complete(bag)
                         shutil.rmtree(bag)
         finally:
@@ -138,15 +148,16 @@ def main() -> int:
     if len({count for count, _ in sizes.values()}) != 1:
         raise SystemExit(f"the variants wrote different message counts: {sizes}")
     med = {k: statistics.median(v) for k, v in walls.items()}
-    today, plain = med[f"today ({rev})"], med["rosbags Writer"]
+    cpu = {k: statistics.median(v) for k, v in cpus.items()}
+    today, plain = f"today ({rev})", "rosbags Writer"
     print(f"hwm simulate --speed-rpm {args.speed_rpm:g} --duration {args.duration:g}, whole process, "
           f"{args.repeat} interleaved runs each, {os.cpu_count()} cores, load average "
-          f"{os.getloadavg()[0]:.1f} at the end")
+          f"{load_before:.1f} at the start, {os.getloadavg()[0]:.1f} at the end")
     for name in variants:
         written = f"{sizes[name][0]} messages, {sizes[name][1] / 1e6:5.1f} MB" if name in sizes else "no bag"
         print(f"  {name:16s} wall best {min(walls[name]):5.2f} s, median {med[name]:5.2f} s; cpu median "
-              f"{statistics.median(cpus[name]):5.2f} s; {written}; "
-              f"{today / med[name]:4.2f}x today, {plain / med[name]:4.2f}x rosbags")
+              f"{cpu[name]:5.2f} s; {written}; wall {med[today] / med[name]:4.2f}x today, "
+              f"{med[plain] / med[name]:4.2f}x rosbags; cpu {cpu[today] / cpu[name]:4.2f}x today")
     return 0
 
 
