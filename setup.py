@@ -38,6 +38,7 @@ setup(
         "numpy>=1.24",
         "scipy>=1.10",
         "numba>=0.59",
+        "setuptools",      # numba's pycc compiles the ahead-of-time kernels with setuptools' distutils
         "pyyaml>=6",
         "matplotlib>=3.7",
         "rosbags>=0.11",

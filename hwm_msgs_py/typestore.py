@@ -7,7 +7,7 @@ rosbags' Jazzy store imports the definitions of every distro before it and build
 each (~0.1 s of CPU, a tenth of ``hwm simulate``).  The types our writers write
 (:data:`WRITER_TYPES` and what they contain) come from a store of just those, built from their
 definitions as rosbags' Jazzy store holds them, which are kept in the user's cache directory
-(keyed on the rosbags version; rebuilt from the full store when missing or unreadable).  Every
+(keyed on the source of rosbags' Jazzy store; rebuilt from the full store when missing or unreadable).  Every
 other type, and every reader that asks :func:`typestore` itself, gets the full store.
 """
 from __future__ import annotations
@@ -20,6 +20,7 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
+import rosbags.typesys
 from rosbags.interfaces import Nodetype
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.base import normalize_fieldname
@@ -66,8 +67,10 @@ def _dependencies(store: Typestore, msgtype: str, found: dict) -> None:
 
 
 def _writer_cache() -> Path:
-    from importlib.metadata import version
-    key = hashlib.sha256(repr((version("rosbags"), WRITER_TYPES)).encode()).hexdigest()[:16]
+    # keyed on the source of rosbags' Jazzy store, which holds the definitions: reading it costs
+    # ~1 ms, rosbags' version from importlib.metadata ~30 ms of every bag write's start-up
+    jazzy = Path(rosbags.typesys.__file__).parent / "stores" / "ros2_jazzy.py"
+    key = hashlib.sha256(jazzy.read_bytes() + repr(WRITER_TYPES).encode()).hexdigest()[:16]
     base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "hwm_sim" / "types"
     return base / f"jazzy-{key}.pickle"
 
