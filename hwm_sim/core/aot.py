@@ -130,8 +130,7 @@ def build(key: str | None = None, log=None) -> Path:
         if proc.returncode != 0:
             output = (proc.stdout + proc.stderr).strip()
             reason = output.splitlines()[-1] if output else f"exit status {proc.returncode}"
-            with open(_failure_note(key), "w") as fh:
-                fh.write(f"{reason}\n\n{output}\n")
+            _failure_note(key).write_text(f"{reason}\n\n{output}\n")
             raise AotUnavailable(f"building the ahead-of-time kernels failed: {reason} "
                                  f"(output in {_failure_note(key)})")
         shutil.rmtree(scratch)
