@@ -55,4 +55,6 @@ def damper_force(v, row):
                         row[DAMPER_CLAMPED])
 
 
+# PASSIVE is defined in the layout (the model builds rows without numba) and named here too, with
+# the law whose command it is
 __all__ = ["PASSIVE", "damper_force", "smooth_sign", "tustin_force"]
