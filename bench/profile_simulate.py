@@ -38,8 +38,8 @@ def main() -> int:
     import numpy  # noqa: F401
     _mark("import numpy")
     from hwm_sim.cli import build_parser
-    tmp = tempfile.mkdtemp()
-    args = build_parser().parse_args(["simulate", "--out", f"{tmp}/bag", "--speed-rpm", str(opts.speed_rpm),
+    tmp = tempfile.TemporaryDirectory()
+    args = build_parser().parse_args(["simulate", "--out", f"{tmp.name}/bag", "--speed-rpm", str(opts.speed_rpm),
                                       "--duration", str(opts.duration), "--compress", opts.compress])
     _mark("hwm's command line: import, parsers, parse")
     from hwm_msgs_py.bag import WRITE_WINDOW_BYTES, write_samples_bag
@@ -72,6 +72,7 @@ def main() -> int:
     _mark("the scene (URDF, mounts)")
     write_samples_bag(args.out, truth, rig, run.run_info, compress=args.compress == "zstd", scene=scene)
     _mark(f"write the bag ({args.compress})")
+    tmp.cleanup()
     prev = _C0
     for name, t in _MARKS:
         print(f"  {name:58s} {t - prev:6.3f} s")
