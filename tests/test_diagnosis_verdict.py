@@ -22,8 +22,10 @@ def test_the_model_form_bar_rises_with_the_candidates_judged_together():
 
 class _Target:
     """Two channels of one test run, noise floor 1, tolerance 0."""
-    keys = [("r1", "steady", ch, f"order1_{i}") for ch in ("x", "y") for i in range(10)]
-    sigma = noise = np.ones(20)
+
+    def __init__(self):
+        self.keys = [("r1", "steady", ch, f"order1_{i}") for ch in ("x", "y") for i in range(10)]
+        self.sigma = self.noise = np.ones(20)
 
     def in_noise_floors(self, r):
         return r
@@ -77,7 +79,8 @@ def test_an_effect_that_does_not_help_on_the_test_runs_is_not_named(by_label):
 
 
 def test_a_refuted_effect_leaves_the_gap_unexplained_when_recalibration_does_not_close_it(by_label):
-    d = by_label({"nominal": np.full(20, 10.0), "recal": np.full(20, 5.0), "final": np.full(20, 5.0 * (1 - MIN_GAIN / 2))})
+    short = np.full(20, 5.0 * (1 - MIN_GAIN / 2))
+    d = by_label({"nominal": np.full(20, 10.0), "recal": np.full(20, 5.0), "final": short})
     v = _verdict(d)
     assert v.status == "unexplained" and v.effects == [] and v.not_confirmed == ["door_gasket"]
 
