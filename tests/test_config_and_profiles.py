@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from hwm_sim.core.config import ConfigError, default_config_path, load_config
+from hwm_sim.core.config import DERIVED_MEMO, ConfigError, default_config_path, load_config
 from hwm_sim.core.model import build_model
 from hwm_sim.core.samples import RigSamples
 from hwm_sim.core.sensors import RigSensorModel, run_info_for
@@ -33,6 +33,28 @@ def test_layouts(layout, n):
     cfg = load_config().with_overrides({"dampers": {"layout": layout}})
     assert len(cfg.dampers.elements) == n
     assert len(build_model(cfg).element_names) == n + 2
+
+
+def test_a_derived_config_is_remembered_by_its_exact_overrides():
+    cfg = load_config()
+    over = {"unbalance": {"mass_kg": 1.0, "z_m": 0.0}}
+    derived = cfg.with_overrides(over)
+    assert cfg.with_overrides({"unbalance": {"mass_kg": 1.0, "z_m": 0.0}}) is derived
+    assert derived.unbalance.mass_kg == 1.0
+    assert cfg.unbalance.mass_kg == 0.62 and cfg.raw["unbalance"]["mass_kg"] == 0.62     # the parent is untouched
+    # values that compare equal are told apart (-0.0 builds another config than 0.0)
+    minus_zero = cfg.with_overrides({"unbalance": {"mass_kg": 1.0, "z_m": -0.0}})
+    assert minus_zero is not derived and math.copysign(1.0, minus_zero.unbalance.z_m) == -1.0
+    assert cfg.with_overrides({"unbalance": {"mass_kg": 1, "z_m": 0.0}}) is not derived
+    # the caller's dict is not kept: changing it later changes neither config nor memo
+    over["unbalance"]["mass_kg"] = 2.0
+    assert derived.raw["unbalance"]["mass_kg"] == 1.0 and cfg.with_overrides(over).unbalance.mass_kg == 2.0
+    for _ in range(2):      # a bad override is refused every time, not remembered
+        with pytest.raises(ConfigError, match=r"unbalance\.mass_kg: must be >= 0"):
+            cfg.with_overrides({"unbalance": {"mass_kg": -1.0}})
+    for k in range(DERIVED_MEMO + 5):
+        assert cfg.with_overrides({"unbalance": {"z_m": k / 100}}).unbalance.z_m == k / 100
+    assert len(cfg._derived) <= DERIVED_MEMO
 
 
 @pytest.mark.parametrize("old,new,needle", [

@@ -239,20 +239,42 @@ class MachineConfig:
     cabinet: CabinetConfig
     source: str = field(default="<memory>", compare=False)
     raw: dict = field(default_factory=dict, compare=False, repr=False)
+    # configs derived by with_overrides, by the repr of their overrides: a diagnosis derives the
+    # same variant of one config again and again (every replay of a candidate at a point), and
+    # parsing is far slower than the lookup.  A config is never changed (frozen, and ``raw`` is
+    # its own copy, written by nobody), so a derived one can be handed out twice.
+    _derived: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
     def with_overrides(self, overrides: dict) -> MachineConfig:
-        """A new validated config with nested keys replaced, e.g. ``{"unbalance": {"mass_kg": 1.0}}``."""
-        data = copy.deepcopy(self.raw)
-        _merge(data, overrides)
-        return parse_config(data, f"{self.source} (with overrides)")
+        """A validated config with nested keys replaced, e.g. ``{"unbalance": {"mass_kg": 1.0}}``.
+
+        The same overrides of the same config give the same (immutable) object."""
+        # repr tells apart every value a config holds (1, 1.0, True, -0.0 and 0.0; every float exactly)
+        key = repr(overrides)
+        derived = self._derived.get(key)
+        if derived is None:
+            derived = parse_config(_merged(self.raw, overrides), f"{self.source} (with overrides)")
+            if len(self._derived) >= DERIVED_MEMO:
+                self._derived.clear()
+            self._derived[key] = derived
+        return derived
 
 
-def _merge(base: dict, over: dict) -> None:
+# derived configs remembered per config (a few kB each); a diagnosis repeats only the
+# variants of its last few evaluation points, so a small memo catches nearly every repeat
+DERIVED_MEMO = 32
+
+
+def _merged(base: dict, over: dict) -> dict:
+    """``base`` with ``over``'s nested keys replaced; a new dict along every overridden path, the
+    rest shared with ``base`` (:func:`parse_config` copies the whole before keeping it)."""
+    out = dict(base)
     for key, value in over.items():
         if isinstance(value, dict) and isinstance(base.get(key), dict):
-            _merge(base[key], value)
+            out[key] = _merged(base[key], value)
         else:
-            base[key] = value
+            out[key] = value
+    return out
 
 
 def _layouts(d: _Reader) -> dict[str, dict[str, tuple[float, ...]]]:
