@@ -65,15 +65,21 @@ def channels(rig: RigSamples) -> dict[str, tuple[np.ndarray, str]]:
 
 def revolution_amplitude(values: np.ndarray, drum_angle: np.ndarray) -> float:
     """Mean half peak-to-peak over whole drum revolutions (plain half range if < 1 rev)."""
+    return revolution_amplitudes(values[:, None], drum_angle)[0]
+
+
+def revolution_amplitudes(values: np.ndarray, drum_angle: np.ndarray) -> list[float]:
+    """:func:`revolution_amplitude` of every column of ``values`` (N, C): the revolutions are
+    found once for all channels."""
     rev = np.floor((drum_angle - drum_angle[0]) / (2 * math.pi)).astype(np.int64)
     whole = rev < rev[-1]                      # drop the partial last revolution
     if rev[-1] < 1 or not whole.any():
-        return 0.5 * float(values.max() - values.min())
+        return [0.5 * float(hi - lo) for hi, lo in zip(values.max(axis=0), values.min(axis=0))]
     v, r = values[whole], rev[whole]
     starts = np.flatnonzero(np.diff(r, prepend=-1))
-    hi = np.maximum.reduceat(v, starts)
-    lo = np.minimum.reduceat(v, starts)
-    return float(np.mean(0.5 * (hi - lo)))
+    half = 0.5 * (np.maximum.reduceat(v, starts, axis=0) - np.minimum.reduceat(v, starts, axis=0))
+    # each channel's mean over its own contiguous row, as a 1-D mean sums (pairwise)
+    return [float(np.mean(h)) for h in np.ascontiguousarray(half.T)]
 
 
 def steady_state(rig: RigSamples, window: Window | None = None) -> tuple[Window, list[ChannelStats]]:

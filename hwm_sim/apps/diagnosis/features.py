@@ -28,7 +28,7 @@ import numpy as np
 from hwm_sim.core.runup import run_up
 from hwm_sim.core.samples import RigSamples
 from hwm_sim.core.spin_profile import RPM
-from hwm_sim.core.steady_state import revolution_amplitude
+from hwm_sim.core.steady_state import revolution_amplitudes
 
 ORDERS = (1, 2, 3)
 BAND_EDGES_RPM = (60, 150, 250, 350, 450, 550, 650, 750, 850, 1000, 1200)
@@ -59,13 +59,12 @@ class Windows:
 def channel_matrix(rig: RigSamples) -> tuple[list[str], np.ndarray, set[str]]:
     """Names, (N, C) readings and the names of channels with an offset (not AC-coupled)."""
     names = ["x", "y", *rig.loadcell]
-    cols = [rig.lvdt[:, 0], rig.lvdt[:, 1]] + [rig.loadcell[n] for n in rig.loadcell]
     dc = set(names)
-    for n in range(rig.accel.shape[1]):
-        for a, axis in enumerate("xyz"):
-            names.append(f"accel{n + 1}_{axis}")
-            cols.append(rig.accel[:, n, a])
-    return names, np.stack(cols, axis=1), dc
+    names += [f"accel{n + 1}_{axis}" for n in range(rig.accel.shape[1]) for axis in "xyz"]
+    # blocks, not one column at a time: the accelerometers' (N, P, 3) rows are their columns in order
+    Y = np.concatenate([rig.lvdt, *(v[:, None] for v in rig.loadcell.values()), rig.accel.reshape(len(rig), -1)],
+                       axis=1)
+    return names, Y, dc
 
 
 def windows_for(rig: RigSamples) -> Windows:
@@ -94,16 +93,37 @@ def windows_for(rig: RigSamples) -> Windows:
     return Windows(steady, bands)
 
 
+# design matrices of _orders (and their Gram matrices) by the bytes of (theta, t) and the orders:
+# every replay of a run reads the same drum angles at the same stamps (the drum follows the run's
+# measured speed, whatever the model), so each window's regressors are built once, not at every
+# evaluation point of a fit.  A few windows per run; the memo starts afresh when full.
+_DESIGNS: dict = {}
+DESIGN_MEMO = 64
+
+
+def _design(theta: np.ndarray, t: np.ndarray, orders) -> tuple[np.ndarray, np.ndarray]:
+    key = (theta.tobytes(), t.tobytes(), tuple(orders))
+    design = _DESIGNS.get(key)
+    if design is None:
+        tau = t - t.mean()
+        cols = [np.ones_like(t), tau]
+        for k in orders:
+            cols += [np.cos(k * theta), np.sin(k * theta)]
+        A = np.stack(cols, axis=1)
+        G = A.T @ A
+        A.flags.writeable = G.flags.writeable = False     # shared by every caller (and thread)
+        if len(_DESIGNS) >= DESIGN_MEMO:
+            _DESIGNS.clear()
+        design = _DESIGNS[key] = A, G
+    return design
+
+
 def _orders(theta: np.ndarray, t: np.ndarray, y: np.ndarray, orders=ORDERS):
     """(offset (C,), complex amplitudes (K, C)) of y (N, C): y ~ c0 + c1 t + sum Re(c_k e^{ik theta})."""
-    tau = t - t.mean()
-    cols = [np.ones_like(t), tau]
-    for k in orders:
-        cols += [np.cos(k * theta), np.sin(k * theta)]
-    A = np.stack(cols, axis=1)
+    A, G = _design(theta, t, orders)
     # normal equations: the regressors are few and well conditioned, and one factorisation
     # serves every channel (an SVD per call was most of the replay's feature time)
-    coef = np.linalg.solve(A.T @ A, A.T @ y)
+    coef = np.linalg.solve(G, A.T @ y)
     amps = np.array([coef[2 + 2 * i] - 1j * coef[3 + 2 * i] for i in range(len(orders))])
     return coef[0], amps
 
@@ -117,12 +137,15 @@ def _orbit(cx: complex, cy: complex) -> tuple[float, float, float]:
     return float(s[0]), float(s[1]), tilt
 
 
-def steady_features(rig: RigSamples, band: Band, names, Y, dc, sel=None) -> dict:
+def steady_features(rig: RigSamples, t: np.ndarray, band: Band, names, Y, dc, sel=None) -> dict:
+    """Steady features of ``band``, from the scans ``sel`` (default: the band's); ``t`` is ``rig.t``."""
     if sel is None:
-        sel = (rig.t >= band.t0) & (rig.t <= band.t1)
-    theta, t, y = rig.drum_angle[sel], rig.t[sel], Y[sel]
-    offset, amps = _orders(theta, t, y)
+        sel = (t >= band.t0) & (t <= band.t1)
+    theta, y = rig.drum_angle[sel], Y[sel]
+    offset, amps = _orders(theta, t[sel], y)
     ref = amps[0, 0] / abs(amps[0, 0]) if abs(amps[0, 0]) > 0 else 1.0
+    dc_cols = [c for c, ch in enumerate(names) if ch in dc]
+    t32_amp = dict(zip(dc_cols, revolution_amplitudes(y[:, dc_cols], theta)))
     out = {}
     for c, ch in enumerate(names):
         for i, k in enumerate(ORDERS):
@@ -135,7 +158,7 @@ def steady_features(rig: RigSamples, band: Band, names, Y, dc, sel=None) -> dict
             v = y[:, c]
             out[(band.regime, ch, "t32_max")] = float(v.max())
             out[(band.regime, ch, "t32_min")] = float(v.min())
-            out[(band.regime, ch, "t32_amp")] = revolution_amplitude(v, theta)
+            out[(band.regime, ch, "t32_amp")] = t32_amp[c]
     major, minor, tilt = _orbit(amps[0, 0], amps[0, 1])
     out[(band.regime, "orbit", "orbit_major")] = major
     out[(band.regime, "orbit", "orbit_minor")] = minor
@@ -143,11 +166,12 @@ def steady_features(rig: RigSamples, band: Band, names, Y, dc, sel=None) -> dict
     return out
 
 
-def runup_features(rig: RigSamples, bands: list[Band], names, Y) -> dict:
+def runup_features(rig: RigSamples, t: np.ndarray, bands: list[Band], names, Y) -> dict:
+    """Run-up features of ``bands``; ``t`` is ``rig.t``."""
     out = {}
     for band in bands:
-        sel = (rig.t >= band.t0) & (rig.t <= band.t1)
-        _, amps = _orders(rig.drum_angle[sel], rig.t[sel], Y[sel], orders=(1,))
+        sel = (t >= band.t0) & (t <= band.t1)
+        _, amps = _orders(rig.drum_angle[sel], t[sel], Y[sel], orders=(1,))
         ref = amps[0, 0] / abs(amps[0, 0]) if abs(amps[0, 0]) > 0 else 1.0
         for c, ch in enumerate(names):
             z = amps[0, c] * np.conj(ref)
@@ -155,7 +179,7 @@ def runup_features(rig: RigSamples, bands: list[Band], names, Y) -> dict:
             if c:
                 out[(band.regime, ch, "runup_1x_im")] = z.imag
     if bands:
-        end = rig.t <= bands[-1].t1
+        end = t <= bands[-1].t1
         ru = run_up(rig.lvdt[end], rig.drum_angle[end], rig.drum_speed[end])
         for i, ch in enumerate(("x", "y")):
             if math.isfinite(ru.peak_m[i]):
@@ -167,10 +191,11 @@ def runup_features(rig: RigSamples, bands: list[Band], names, Y) -> dict:
 def run_features(rig: RigSamples, windows: Windows, drop_channels=()) -> dict:
     """Feature key (regime, channel, feature) -> value for one run."""
     names, Y, dc = channel_matrix(rig)
+    t = rig.t     # computed from the stamps on every access: once here
     out = {}
     if windows.steady is not None:
-        out.update(steady_features(rig, windows.steady, names, Y, dc))
-    out.update(runup_features(rig, windows.bands, names, Y))
+        out.update(steady_features(rig, t, windows.steady, names, Y, dc))
+    out.update(runup_features(rig, t, windows.bands, names, Y))
     if drop_channels:
         out = {k: v for k, v in out.items() if k[1] not in drop_channels}
     return out
@@ -187,19 +212,20 @@ def run_noise(rig: RigSamples, windows: Windows) -> dict:
     """Feature key -> (block sigma or None, white-noise standard error) for one rig run."""
     names, Y, dc = channel_matrix(rig)
     sw = dict(zip(names, white_noise(Y)))
+    t = rig.t
     out = {}
     if windows.steady is not None:
         band = windows.steady
-        sel = (rig.t >= band.t0) & (rig.t <= band.t1)
+        sel = (t >= band.t0) & (t <= band.t1)
         n = int(sel.sum())
         idx = np.flatnonzero(sel)
         rev = np.floor((rig.drum_angle[idx] - rig.drum_angle[idx[0]]) / (2 * math.pi))
         blocks = []
         for b in range(BLOCKS):
             lo, hi = rev[-1] * b / BLOCKS, rev[-1] * (b + 1) / BLOCKS
-            mask = np.zeros(len(rig.t), bool)
+            mask = np.zeros(len(t), bool)
             mask[idx[(rev >= lo) & (rev < hi)]] = True
-            blocks.append(steady_features(rig, band, names, Y, dc, sel=mask))
+            blocks.append(steady_features(rig, t, band, names, Y, dc, sel=mask))
         for key in blocks[0]:
             vals = np.array([blk[key] for blk in blocks])
             if key[2] == "orbit_tilt":
@@ -215,12 +241,12 @@ def run_noise(rig: RigSamples, windows: Windows) -> dict:
                 se = sw[ch] * math.sqrt(2.0 / n)
             out[key] = (float(np.std(vals, ddof=1) / math.sqrt(BLOCKS)), se)
     for band in windows.bands:
-        n = int(((rig.t >= band.t0) & (rig.t <= band.t1)).sum())
+        n = int(((t >= band.t0) & (t <= band.t1)).sum())
         for ch in names:
             for part in ("re", "im"):
                 out[(band.regime, ch, f"runup_1x_{part}")] = (None, sw[ch] * math.sqrt(2.0 / n))
     if windows.bands:
-        end = rig.t <= windows.bands[-1].t1
+        end = t <= windows.bands[-1].t1
         ru = run_up(rig.lvdt[end], rig.drum_angle[end], rig.drum_speed[end])
         step = np.abs(np.diff(ru.speed_rad_s))
         for i, ch in enumerate(("x", "y")):

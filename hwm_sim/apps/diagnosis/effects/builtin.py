@@ -304,9 +304,10 @@ class Recalibration(Effect):
         tilts = np.array([[p[f"accel_{n}_tilt_{a}_rad"] for a in "xyz"] for n in "1234"])
         if np.any(tilts != 0.0):
             mounts = np.stack([small_rotation(t) for t in tilts]) * gains[:, None, None]
-            # one (N, 3) x (3, 3) product per accelerometer: far faster than a batched einsum
-            out.append(lambda rig: dataclasses.replace(rig, accel=np.stack(
-                [rig.accel[:, a] @ mounts[a].T for a in range(rig.accel.shape[1])], axis=1)))
+            # one (N, 3) x (3, 3) product per accelerometer, all in one matmul call: far faster
+            # than a batched einsum or a product per call (and the same products)
+            out.append(lambda rig: dataclasses.replace(rig, accel=np.ascontiguousarray(np.matmul(
+                rig.accel.transpose(1, 0, 2), mounts[:rig.accel.shape[1]].transpose(0, 2, 1)).transpose(1, 0, 2))))
         elif np.any(gains != 1.0):
             out.append(lambda rig: dataclasses.replace(rig, accel=rig.accel * gains[None, :rig.accel.shape[1], None]))
         if p["lvdt_tilt_rad"] != 0.0:
