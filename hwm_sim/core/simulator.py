@@ -88,15 +88,18 @@ class Simulator:
         """Integrate ``duration_s`` in chunks of ``chunk_s`` and return all samples.
 
         Each chunk is copied into arrays of the whole run at once, so the run holds its samples
-        and one chunk, not every chunk beside their join."""
+        and one chunk, not every chunk beside their join; a run in one chunk is that chunk."""
         n_total = int(round(duration_s / self.sample_period))
         per_chunk = max(1, int(round(chunk_s / self.sample_period)))
         out, done = None, 0
         while done < n_total or out is None:
             part = self.advance(min(per_chunk, n_total - done))
-            if out is None:
-                out = _empty_run(part, n_total)
-            _put_rows(out, part, done)
+            if out is None and len(part) == n_total:
+                out = part
+            else:
+                if out is None:
+                    out = _empty_run(part, n_total)
+                _put_rows(out, part, done)
             done += len(part)
             if progress and n_total:
                 progress(done / n_total)
@@ -111,14 +114,14 @@ def simulate(model: Model, profile: SpinProfile, duration_s: float, step_s: floa
 
 
 def _truth(m: Model, t, state, force, accel, angle, speed) -> TruthSamples:
-    quat_xyzw = state[:, QUAT_XYZW]
+    quat_xyzw = state[:, QUAT_XYZW].copy()     # its own rows, as every field: the kernels take them
     R = matrices_xyzw(quat_xyzw)
     omega = np.einsum("nij,nj->ni", R, state[:, OMEGA_BODY])
     return TruthSamples(
         t=t, pos=state[:, POS].copy(), quat_xyzw=quat_xyzw, vel=state[:, VEL].copy(),
         omega=omega, acc=accel[:, :3].copy(), alpha=accel[:, 3:].copy(), element_names=list(m.element_names),
         element_force=force, element_cabinet_points=m.cab_pts.copy(), element_rest_force=m.rest_force.copy(),
-        drum_angle=angle.copy(), drum_speed=speed.copy(),
+        drum_angle=angle, drum_speed=speed,        # fancy-indexed by the caller: already its own
         work={"dampers": state[:, WORK_DAMPERS].copy(), "unbalance": state[:, WORK_UNBALANCE].copy()},
         cabinet_disp=state[:, CAB_DISP].copy(),
     )
