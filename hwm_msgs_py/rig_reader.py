@@ -93,27 +93,32 @@ def read_topics(path: str | Path, topics: Iterable[str] | None = None) -> dict[s
     not ROS 2 Jazzy's (unknown name, or a definition whose hash differs), is an error."""
     path = Path(path)
     with _open(path) as reader:
-        types = _topic_types(path, reader)
-        wanted = list(types) if topics is None else list(topics)
-        missing = [t for t in wanted if t not in types]
-        if missing:
-            raise BagError(f"{path}: no topic {', '.join(missing)} (the bag has {', '.join(sorted(types))})")
-        store = typestore()
-        conns = [c for c in reader.connections if c.topic in wanted]
-        for conn in conns:
-            if conn.msgtype not in store.types:
-                raise BagError(f"{path}: topic {conn.topic} has type {conn.msgtype}, unknown to ROS 2 Jazzy")
-            if conn.digest.startswith("RIHS01_") and conn.digest != store.hash_rihs01(conn.msgtype):
-                raise BagError(f"{path}: topic {conn.topic} has a {conn.msgtype} whose definition differs from "
-                               "ROS 2 Jazzy's (type hash mismatch)")
-        log: dict[str, list[int]] = {t: [] for t in wanted}
-        raw: dict[str, list[bytes]] = {t: [] for t in wanted}
-        try:
-            for conn, timestamp, data in reader.messages(connections=conns):
-                log[conn.topic].append(timestamp)
-                raw[conn.topic].append(data)
-        except Exception as exc:
-            raise BagError(f"{path}: damaged bag, reading messages failed ({type(exc).__name__}: {exc})") from exc
+        return _read_topics(path, reader, topics)
+
+
+def _read_topics(path: Path, reader: Reader, topics: Iterable[str] | None) -> dict[str, TopicData]:
+    """:func:`read_topics` from an open bag."""
+    types = _topic_types(path, reader)
+    wanted = list(types) if topics is None else list(topics)
+    missing = [t for t in wanted if t not in types]
+    if missing:
+        raise BagError(f"{path}: no topic {', '.join(missing)} (the bag has {', '.join(sorted(types))})")
+    store = typestore()
+    conns = [c for c in reader.connections if c.topic in wanted]
+    for conn in conns:
+        if conn.msgtype not in store.types:
+            raise BagError(f"{path}: topic {conn.topic} has type {conn.msgtype}, unknown to ROS 2 Jazzy")
+        if conn.digest.startswith("RIHS01_") and conn.digest != store.hash_rihs01(conn.msgtype):
+            raise BagError(f"{path}: topic {conn.topic} has a {conn.msgtype} whose definition differs from "
+                           "ROS 2 Jazzy's (type hash mismatch)")
+    log: dict[str, list[int]] = {t: [] for t in wanted}
+    raw: dict[str, list[bytes]] = {t: [] for t in wanted}
+    try:
+        for conn, timestamp, data in reader.messages(connections=conns):
+            log[conn.topic].append(timestamp)
+            raw[conn.topic].append(data)
+    except Exception as exc:
+        raise BagError(f"{path}: damaged bag, reading messages failed ({type(exc).__name__}: {exc})") from exc
     return {t: TopicData(t, types[t], np.array(log[t], dtype=np.int64), raw[t]) for t in wanted}
 
 
@@ -136,9 +141,14 @@ def _run_info(path: Path, data: TopicData) -> dict:
 def read_run_info(path: str | Path) -> dict:
     """The bag's validated run_info (either contract version)."""
     path = Path(path)
-    if RUN_INFO not in list_topics(path):
+    with _open(path) as reader:
+        return _read_run_info(path, reader)
+
+
+def _read_run_info(path: Path, reader: Reader) -> dict:
+    if RUN_INFO not in _topic_types(path, reader):
         raise ContractError(f"{path}: no {RUN_INFO} topic, so the run (layout, rate, accelerometer points) is unknown")
-    return _run_info(path, read_topics(path, [RUN_INFO])[RUN_INFO])
+    return _run_info(path, _read_topics(path, reader, [RUN_INFO])[RUN_INFO])
 
 
 @dataclass
@@ -154,24 +164,27 @@ def read_rig_channels(path: str | Path) -> RigChannels:
     """The rig channels of a bag of either contract version, as they are: ``problems`` names every
     missing or mistyped channel (in the bag's own naming), stray loadcells and the channels left out."""
     path = Path(path)
-    info = read_run_info(path)
-    types = list_topics(path)
-    schema = info["schema"]
-    channels = rig_channels(info["layout"])
-    in_bag = {t: topic_in_bag(t, schema) for t in channels}
+    # one opening for run_info, the topics and the channels: opening a bag parses its metadata,
+    # and four openings were a fifth to a quarter of the time a 15 s bag took to read
+    with _open(path) as reader:
+        info = _read_run_info(path, reader)
+        types = _topic_types(path, reader)
+        schema = info["schema"]
+        channels = rig_channels(info["layout"])
+        in_bag = {t: topic_in_bag(t, schema) for t in channels}
 
-    def named(topic: str) -> str:
-        return topic if in_bag[topic] == topic else f"{topic} ({schema} name {in_bag[topic]})"
-    problems = [f"missing channel {named(t)}" for t in channels if in_bag[t] not in types]
-    problems += [f"topic {in_bag[t]} has type {types[in_bag[t]]}, the contract says {m}"
-                 for t, m in channels.items() if in_bag[t] in types and types[in_bag[t]] != m]
-    stray = sorted(t for t in types if t.startswith("/rig/loadcell/") and t not in channels)
-    if stray:
-        problems.append(f"loadcell topics {stray} do not belong to layout {info['layout']} "
-                        f"(elements {layout_elements(info['layout'])}): mixed layouts?")
-    usable = [t for t, m in channels.items() if types.get(in_bag[t]) == m]
-    data = read_topics(path, [in_bag[t] for t in usable])
-    return RigChannels(info, {t: data[in_bag[t]].columns for t in usable}, problems)
+        def named(topic: str) -> str:
+            return topic if in_bag[topic] == topic else f"{topic} ({schema} name {in_bag[topic]})"
+        problems = [f"missing channel {named(t)}" for t in channels if in_bag[t] not in types]
+        problems += [f"topic {in_bag[t]} has type {types[in_bag[t]]}, the contract says {m}"
+                     for t, m in channels.items() if in_bag[t] in types and types[in_bag[t]] != m]
+        stray = sorted(t for t in types if t.startswith("/rig/loadcell/") and t not in channels)
+        if stray:
+            problems.append(f"loadcell topics {stray} do not belong to layout {info['layout']} "
+                            f"(elements {layout_elements(info['layout'])}): mixed layouts?")
+        usable = [t for t, m in channels.items() if types.get(in_bag[t]) == m]
+        data = _read_topics(path, reader, [in_bag[t] for t in usable])
+        return RigChannels(info, {t: data[in_bag[t]].columns for t in usable}, problems)
 
 
 def read_rig_bag(path: str | Path, *, edge_tolerance_s: float = 0.1) -> RigSamples:
