@@ -56,6 +56,11 @@ class Replayer:
 
     def simulated(self, run: Run, parts) -> tuple[Model, TruthSamples]:
         """The variant's model and its truth over the run (cached)."""
+        return self._simulated(run, parts)[:2]
+
+    def _simulated(self, run: Run, parts) -> tuple[Model, TruthSamples, bool]:
+        """:meth:`simulated` and whether the truth stayed finite (checked once per simulation, not
+        at every evaluation of its readings)."""
         key = (run.run_id, model_key(parts))
         with self._lock:
             if key in self._cache:
@@ -63,7 +68,9 @@ class Replayer:
                 return self._cache[key]
         plan = self.plan(run, build_variant(run.cfg, parts, self.model_name))
         assembled = assemble_run(run.cfg, plan)
-        result = assembled.model, assembled.simulator.run(run.duration_s, chunk_s=1e9)
+        truth = assembled.simulator.run(run.duration_s, chunk_s=1e9)
+        finite = bool(np.all(np.isfinite(truth.pos)) and np.all(np.isfinite(truth.element_force)))
+        result = assembled.model, truth, finite
         with self._lock:
             self.simulations += 1
             self._cache[key] = result
@@ -97,7 +104,6 @@ class Replayer:
     def features(self, run: Run, parts) -> dict:
         """Features of the replay; none when the variant's simulation diverged (a parameter
         beyond what the fixed step can integrate), which a fit then sees as a large gap."""
-        truth = self.truth(run, parts)
-        if not (np.all(np.isfinite(truth.pos)) and np.all(np.isfinite(truth.element_force))):
+        if not self._simulated(run, parts)[2]:
             return {}
         return run.features_of(self.rig(run, parts))

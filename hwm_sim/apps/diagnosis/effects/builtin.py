@@ -153,6 +153,15 @@ def _delay(t: np.ndarray, values: np.ndarray, delay_s: float) -> np.ndarray:
     return np.stack([np.interp(t - delay_s, t, values[:, k]) for k in range(values.shape[1])], axis=1)
 
 
+def _mounted(accel: np.ndarray, mounts: np.ndarray) -> np.ndarray:
+    """(N, P, 3) readings through each accelerometer's (3, 3) mounting: one (N, 3) x (3, 3) product
+    per accelerometer, all in one matmul call written straight into the (N, P, 3) result (far
+    faster than a batched einsum, a product per call or a copy of the products)."""
+    out = np.empty_like(accel)
+    np.matmul(accel.transpose(1, 0, 2), mounts[:accel.shape[1]].transpose(0, 2, 1), out=out.transpose(1, 0, 2))
+    return out
+
+
 class SensorDynamics(Effect):
     id = "sensor_dynamics"
     meaning = """The sensors are not ideal beyond noise: the loadcells (and their amplifiers)
@@ -304,10 +313,7 @@ class Recalibration(Effect):
         tilts = np.array([[p[f"accel_{n}_tilt_{a}_rad"] for a in "xyz"] for n in "1234"])
         if np.any(tilts != 0.0):
             mounts = np.stack([small_rotation(t) for t in tilts]) * gains[:, None, None]
-            # one (N, 3) x (3, 3) product per accelerometer, all in one matmul call: far faster
-            # than a batched einsum or a product per call (and the same products)
-            out.append(lambda rig: dataclasses.replace(rig, accel=np.ascontiguousarray(np.matmul(
-                rig.accel.transpose(1, 0, 2), mounts[:rig.accel.shape[1]].transpose(0, 2, 1)).transpose(1, 0, 2))))
+            out.append(lambda rig: dataclasses.replace(rig, accel=_mounted(rig.accel, mounts)))
         elif np.any(gains != 1.0):
             out.append(lambda rig: dataclasses.replace(rig, accel=rig.accel * gains[None, :rig.accel.shape[1], None]))
         if p["lvdt_tilt_rad"] != 0.0:
