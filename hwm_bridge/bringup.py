@@ -176,60 +176,59 @@ def _overrides(params: dict) -> list:
 def _run_in_process(plan: dict, progress) -> int:
     import rclpy
     from rclpy.exceptions import ParameterException
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
 
+    from .common import stop_signals
     from .control_node import ControlNode
     from .recorder import Recorder
     from .sensor_bridge import SensorBridge
     from .sim_node import SimNode
 
-    rclpy.init()
-    p = plan["params"]
-    sim_time = [Parameter("use_sim_time", value=True)]
-    nodes = []
-    try:
-        recorder = Recorder(parameter_overrides=_overrides(p["recorder"]) + sim_time)
-        nodes.append(recorder)
-        nodes.append(ControlNode(parameter_overrides=_overrides(p["control_node"]) + sim_time))
-        nodes.append(SensorBridge(parameter_overrides=_overrides(p["sensor_bridge"]) + sim_time))
-        sim = SimNode(parameter_overrides=_overrides(p["sim_node"]))
-        nodes.append(sim)
-    except (HwmError, ParameterException) as exc:
-        print(f"hwm run: error: {exc}", file=sys.stderr)
-        for n in nodes:
-            n.destroy_node()
-        rclpy.try_shutdown()
-        return 2
-    executor = SingleThreadedExecutor()
-    for n in nodes:
-        executor.add_node(n)
-    rc = 0
-    try:
-        while rclpy.ok() and not sim.finished:
-            executor.spin_once(timeout_sec=0.05)
-            progress(min(1.0, sim.sim.t / plan["duration"]))
-        topics, final = stream_topics(plan["cfg"]), _final_ns(plan)
-        t_end = time.monotonic()
-        while rclpy.ok() and missing_tail(recorder.last_ns, topics, final) and \
-                time.monotonic() - t_end < _DRAIN_LIMIT_S:
-            executor.spin_once(timeout_sec=0.05)
-        late = missing_tail(recorder.last_ns, topics, final)
-        if late:
-            print(f"hwm run: warning: after {_DRAIN_LIMIT_S:g} s the recorder still lacks the last samples of "
-                  f"{', '.join(late)}", file=sys.stderr)
-    except Terminated:
-        rc = 128 + signal.SIGTERM
-    except (KeyboardInterrupt, ExternalShutdownException):
-        rc = 128 + signal.SIGINT
-    finally:
-        with _signals_deferred() as came:
-            print(recorder.report())
-            executor.shutdown()
+    # Ctrl-C and SIGTERM stop the run between callbacks, never inside one (the recorder's, say)
+    with stop_signals() as stopped:
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+        p = plan["params"]
+        sim_time = [Parameter("use_sim_time", value=True)]
+        nodes = []
+        try:
+            recorder = Recorder(parameter_overrides=_overrides(p["recorder"]) + sim_time)
+            nodes.append(recorder)
+            nodes.append(ControlNode(parameter_overrides=_overrides(p["control_node"]) + sim_time))
+            nodes.append(SensorBridge(parameter_overrides=_overrides(p["sensor_bridge"]) + sim_time))
+            sim = SimNode(parameter_overrides=_overrides(p["sim_node"]))
+            nodes.append(sim)
+        except (HwmError, ParameterException) as exc:
+            print(f"hwm run: error: {exc}", file=sys.stderr)
             for n in nodes:
                 n.destroy_node()
             rclpy.try_shutdown()
-    return _exit_status(rc, came)
+            return 2
+        executor = SingleThreadedExecutor()
+        for n in nodes:
+            executor.add_node(n)
+        try:
+            while rclpy.ok() and not sim.finished and not stopped:
+                executor.spin_once(timeout_sec=0.05)
+                progress(min(1.0, sim.sim.t / plan["duration"]))
+            topics, final = stream_topics(plan["cfg"]), _final_ns(plan)
+            t_end = time.monotonic()
+            while not stopped and rclpy.ok() and missing_tail(recorder.last_ns, topics, final) and \
+                    time.monotonic() - t_end < _DRAIN_LIMIT_S:
+                executor.spin_once(timeout_sec=0.05)
+            late = missing_tail(recorder.last_ns, topics, final)
+            if late and not stopped:
+                print(f"hwm run: warning: after {_DRAIN_LIMIT_S:g} s the recorder still lacks the last samples of "
+                      f"{', '.join(late)}", file=sys.stderr)
+        finally:
+            with _signals_deferred() as came:
+                print(recorder.report())
+                executor.shutdown()
+                for n in nodes:
+                    n.destroy_node()
+                rclpy.try_shutdown()
+    return _exit_status(0, [*stopped, *came])
 
 
 def _ros_args(params: dict) -> list[str]:

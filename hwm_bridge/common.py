@@ -9,8 +9,10 @@ from one timer costs about 9 us per message against about 34 us through a callba
 """
 from __future__ import annotations
 
+import contextlib
 import importlib
 import math
+import signal
 import sys
 import weakref
 from collections import deque
@@ -21,11 +23,12 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import TimeReference
 from std_msgs.msg import UInt8MultiArray
 
@@ -105,9 +108,8 @@ class ProgressReporter:
         self.last_ns = -1
 
     def report(self, stamp_ns: int) -> None:
-        """Everything up to ``stamp_ns`` has been taken (sent only when it moved on, and not once a
-        signal has shut the context down: the recorder's last tick then only closes its bag)."""
-        if stamp_ns <= self.last_ns or not self._node.context.ok():
+        """Everything up to ``stamp_ns`` has been taken (sent only when it moved on)."""
+        if stamp_ns <= self.last_ns:
             return
         self.last_ns = int(stamp_ns)
         self._msg.header.stamp = self._node.get_clock().now().to_msg()
@@ -426,24 +428,45 @@ def _never_called(msg) -> None:
     raise AssertionError("a polled subscription's callback ran: PolledGroup must keep it from the executor")
 
 
-def spin_nodes(nodes: Sequence[Node], on_exit: Callable[[], None] | None = None) -> int:
-    """Spin ``nodes`` on one SingleThreadedExecutor until Ctrl-C / SIGTERM / shutdown (Jazzy pattern)."""
+@contextlib.contextmanager
+def stop_signals():
+    """SIGINT and SIGTERM, while in the block, only ask to stop: each is noted in the list it gives,
+    which the spinning loop looks at between callbacks.  rclpy's own handlers raise KeyboardInterrupt
+    (through Python's) wherever the program is, in the middle of a callback: of the recorder's, say,
+    between writing its held messages and forgetting them, so that closing the bag wrote them a
+    second time (repeated stamps at the end of the SIGTERM test's bag).  A later SIGINT is noted as
+    well (Ctrl-C in a terminal reaches every node and ``hwm run`` passes it on: the bag must still
+    close); a later SIGTERM does what it did before the block (it ends a node that does not stop)."""
+    came: list[int] = []
+    term_before = signal.getsignal(signal.SIGTERM)
+
+    def note(signum, frame):
+        came.append(signum)
+        signal.signal(signal.SIGTERM, term_before)
+    previous = {sig: signal.signal(sig, note) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield came
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def spin_nodes(nodes: Sequence[Node], on_exit: Callable[[], None] | None = None,
+               stopped: Sequence[int] = ()) -> int:
+    """Spin ``nodes`` on one SingleThreadedExecutor (Jazzy pattern) until ``stopped``
+    (:func:`stop_signals`) holds a signal or the context is shut down; then ``on_exit``."""
     executor = SingleThreadedExecutor()
     for n in nodes:
         executor.add_node(n)
     rc = 0
     try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        # a timeout so that a signal noted while waiting is seen (the timers wake it far sooner)
+        while rclpy.ok() and not stopped:
+            executor.spin_once(timeout_sec=0.1)
     except HwmError as exc:
         # a user-fixable problem found while running (e.g. the bag path taken meanwhile): one line
         print(f"error: {exc}", file=sys.stderr)
         rc = 2
-    except _rclpy.RCLError:
-        # a signal shut the context down while the executor was building its wait set
-        if rclpy.ok():
-            raise
     finally:
         if on_exit is not None:
             on_exit()
@@ -455,14 +478,17 @@ def spin_nodes(nodes: Sequence[Node], on_exit: Callable[[], None] | None = None)
 
 
 def node_main(factory: Callable[[list[str]], Node], args: Sequence[str] | None = None) -> int:
-    """Entry point body of a single-node executable."""
+    """Entry point body of a single-node executable.  A signal stops it once the callback running
+    has returned (:func:`stop_signals`); one that comes while the node is being made (control_node
+    loads its compiled laws first) stops it as soon as it is made."""
     argv = list(sys.argv if args is None else args)
     apply_defaults(PUBLICATION_MODE)
-    rclpy.init(args=argv)
-    try:
-        node = factory(argv)
-    except (HwmError, ParameterException) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    return spin_nodes([node], on_exit=getattr(node, "on_exit", None))
+    with stop_signals() as stopped:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            node = factory(argv)
+        except (HwmError, ParameterException) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            rclpy.try_shutdown()
+            return 2
+        return spin_nodes([node], on_exit=getattr(node, "on_exit", None), stopped=stopped)

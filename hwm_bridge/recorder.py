@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import os
 import sys
+from collections import deque
 from datetime import datetime
 from pathlib import Path
 
@@ -139,7 +140,7 @@ class Recorder(Node):
         self.stamp_at: dict[str, int | None] = {}     # where the log-time stamp is in the CDR
         self.drops = DropCounter()
         self.last_ns: dict[str, int] = {}      # latest log time per topic
-        self.held: list[tuple[str, int, bytes]] = []
+        self.held: deque[tuple[str, int, bytes]] = deque()
         self.run_info_raw: bytes | None = None
         self.bag: SplitBagWriter | None = None
         self.steady = steady_clock()
@@ -261,9 +262,11 @@ class Recorder(Node):
                 # started at 0 would put the run's epoch-stamped samples ~1.8e18 ns after its start
                 return
             self._open()
-        for topic, log_ns, raw in self.held:
+        # each message leaves the queue as it is written: a tick cut short by an error is finished by
+        # close() without writing one twice
+        while self.held:
+            topic, log_ns, raw = self.held.popleft()
             self.bag.write(topic, max(log_ns, self.bag.start_ns), raw)
-        self.held = []
 
     def _publish_status(self):
         total, n_topics = self.drops.received, len(self.drops.topics)

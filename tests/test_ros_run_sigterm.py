@@ -13,19 +13,35 @@ from pathlib import Path
 import pytest
 import yaml
 from mcap.reader import make_reader
+from mcap.records import Channel, Message
+from mcap.stream_reader import StreamReader
 from reliability_helpers import run_hwm
 from ros_helpers import ros_env
 
 from hwm_msgs_py.rig_reader import read_rig_bag
 
-CHUNK = 2**20       # a recorder's MCAP chunk: once one is on disk the run is well under way
+
+def _rig_readings(path: Path) -> int:
+    """/rig/lvdt messages in the complete chunks of an MCAP file being written."""
+    lvdt, n = set(), 0
+    with path.open("rb") as fh:
+        try:
+            for r in StreamReader(fh).records:
+                if isinstance(r, Channel) and r.topic == "/rig/lvdt":
+                    lvdt.add(r.id)
+                n += isinstance(r, Message) and r.channel_id in lvdt
+        except Exception:       # the torn tail after the last complete chunk
+            pass
+    return n
 
 
 def _recording(root: Path, name: str, timeout: float = 120.0) -> None:
-    """Wait until the recorder, writing into its staging folder, has flushed a chunk."""
+    """Wait until the recorder, writing into its staging folder, has flushed 1.5 s of the rig's
+    readings (1 kHz).  A chunk on disk is not enough: under load control_node took 6 s to start, and
+    sensor_bridge holds the readings back until it subscribes, so the first chunks can be truth only."""
     t0 = time.monotonic()
-    while not any(f.stat().st_size > CHUNK for f in root.glob(f".{name}.*.partial/{name}/**/*.mcap")):
-        assert time.monotonic() - t0 < timeout, "the recorder never wrote a chunk"
+    while not any(_rig_readings(f) >= 1500 for f in root.glob(f".{name}.*.partial/{name}/**/*.mcap")):
+        assert time.monotonic() - t0 < timeout, "the recorder never wrote 1.5 s of the rig's readings"
         time.sleep(0.2)
 
 
