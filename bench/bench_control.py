@@ -30,7 +30,10 @@ from hwm_sim.core.control import Controller, load_controller
 from hwm_sim.core.control.closed_loop import closed_loop_run
 from hwm_sim.core.spin_profile import RPM, ExponentialSpinUp
 
+# the study's controllers before issue 13, which the baseline commits also have
 CONTROLLERS = ("passive", "skyhook_onoff", "skyhook_continuous", "groundhook", "speed_scheduled", "lqr_clipped")
+# every built-in law, timed in the closed loop (a baseline without one leaves its column empty)
+LOOP_CONTROLLERS = (*CONTROLLERS, "adaptive_scheduled")
 SPEED_RPM, RATE_HZ = 1000.0, 500.0
 
 # run in the baseline's interpreter: prints {controller: best wall per simulated s}
@@ -78,7 +81,9 @@ def in_tree(src: str | None) -> dict:
 def study_wall(src: str | None, extra: list[str]) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "hwm_sim.cli", "study", "control", "--out", tmp, *extra], check=True,
+        # a folder that does not exist yet: the study refuses to write into one that does
+        out = os.path.join(tmp, "study")
+        subprocess.run([sys.executable, "-m", "hwm_sim.cli", "study", "control", "--out", out, *extra], check=True,
                        stdout=subprocess.DEVNULL, **in_tree(src))
         return time.perf_counter() - t0
 
@@ -103,7 +108,7 @@ def main() -> int:
           f"best of {args.repeat}; wall s per simulated s (lower is better), target <= 0.02")
     print(f"{'controller':20s} {'compiled':>9s} {'python':>9s} {'python/compiled':>16s}"
           + (f" {'baseline':>9s} {'baseline/compiled':>18s}" if baseline else ""))
-    for name in CONTROLLERS:
+    for name in LOOP_CONTROLLERS:
         closed_loop_run(cfg, prof, 0.2, name, control_rate_hz=RATE_HZ)       # JIT and caches warm
         compiled = best_cost(lambda n=name: closed_loop_run(cfg, prof, args.duration, n, control_rate_hz=RATE_HZ),
                              args.repeat)
@@ -111,7 +116,7 @@ def main() -> int:
             cfg, prof, args.duration, PythonWrapper(load_controller(n)(dampers, {"layout": cfg.dampers.layout})),
             control_rate_hz=RATE_HZ), args.repeat)
         line = f"{name:20s} {compiled:9.4f} {python:9.4f} {python / compiled:16.1f}"
-        if baseline:
+        if name in baseline:
             line += f" {baseline[name]:9.4f} {baseline[name] / compiled:18.1f}"
         print(line + ("" if compiled <= 0.02 else "   (above target)"))
     if args.study:
