@@ -12,7 +12,6 @@ rclpy is imported only when the command runs, so ``hwm --help`` works without RO
 """
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import signal
@@ -108,20 +107,6 @@ def _final_ns(plan: dict) -> int:
 
 # what `hwm run` says when a signal stopped it (exit status 128 + the signal's number, as a shell's)
 _STOPPED_BY = {128 + signal.SIGINT: "interrupted", 128 + signal.SIGTERM: "terminated"}
-
-
-@contextlib.contextmanager
-def _signals_deferred():
-    """SIGINT and SIGTERM wait until the block (closing the bag, stopping the nodes) is done;
-    the list it gives holds the ones that came."""
-    came: list[int] = []
-    previous = {sig: signal.signal(sig, lambda signum, frame: came.append(signum))
-                for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield came
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
 
 
 def _exit_status(rc: int, came: list[int]) -> int:
@@ -222,7 +207,7 @@ def _run_in_process(plan: dict, progress) -> int:
                 print(f"hwm run: warning: after {_DRAIN_LIMIT_S:g} s the recorder still lacks the last samples of "
                       f"{', '.join(late)}", file=sys.stderr)
         finally:
-            with _signals_deferred() as came:
+            with stop_signals(escalate=False) as came:
                 print(recorder.report())
                 executor.shutdown()
                 for n in nodes:
@@ -247,7 +232,7 @@ def _run_processes(plan: dict, progress) -> int:
 
     from hwm_msgs_py.live import DIAGNOSTICS, status_values
 
-    from .common import stream_qos
+    from .common import stop_signals, stream_qos
 
     order = ["recorder", "control_node", "sensor_bridge", "sim_node"]
     procs: dict[str, subprocess.Popen] = {}
@@ -293,7 +278,7 @@ def _run_processes(plan: dict, progress) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         rc = 128 + signal.SIGINT
     finally:
-        with _signals_deferred() as came:
+        with stop_signals(escalate=False) as came:
             for name in order:          # recorder first: it closes the bag on SIGINT
                 p = procs[name]
                 if p.poll() is None:

@@ -429,20 +429,23 @@ def _never_called(msg) -> None:
 
 
 @contextlib.contextmanager
-def stop_signals():
+def stop_signals(escalate: bool = True):
     """SIGINT and SIGTERM, while in the block, only ask to stop: each is noted in the list it gives,
     which the spinning loop looks at between callbacks.  rclpy's own handlers raise KeyboardInterrupt
     (through Python's) wherever the program is, in the middle of a callback: of the recorder's, say,
     between writing its held messages and forgetting them, so that closing the bag wrote them a
     second time (repeated stamps at the end of the SIGTERM test's bag).  A later SIGINT is noted as
     well (Ctrl-C in a terminal reaches every node and ``hwm run`` passes it on: the bag must still
-    close); a later SIGTERM does what it did before the block (it ends a node that does not stop)."""
+    close).  With ``escalate`` a later SIGTERM does what it did before the block (it ends a node
+    that does not stop); without it every signal waits for the block's end (``hwm run`` closing
+    its bag and stopping its nodes)."""
     came: list[int] = []
     term_before = signal.getsignal(signal.SIGTERM)
 
     def note(signum, frame):
         came.append(signum)
-        signal.signal(signal.SIGTERM, term_before)
+        if escalate:
+            signal.signal(signal.SIGTERM, term_before)
     previous = {sig: signal.signal(sig, note) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield came
