@@ -7,7 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from hwm_sim.apps.diagnosis.attribution import NamedParam, default_split
+from hwm_sim.apps.diagnosis.attribution import NamedParam, default_split, run_jackknife_stderr
 from hwm_sim.apps.diagnosis.features import pooled_floor
 from hwm_sim.apps.diagnosis.modelform import TOLERANCE
 from hwm_sim.apps.diagnosis.tolerance import Tolerance, statistic
@@ -61,6 +61,36 @@ def test_an_ensemble_member_sits_below_the_threshold_and_a_twice_larger_gap_abov
 
 
 def test_a_parameter_at_its_bound_is_flagged_and_its_interval_stays_inside_the_range():
-    q = NamedParam("e", "k", 1.0, 0.3, 0.0, 1.0, 0.0)
+    q = NamedParam("e", "k", 1.0, 0.3, 0.0, 0.0, 0.0, 1.0, 0.0)
     assert q.at_bound == "hi" and q.interval == (pytest.approx(0.4), 1.0)
-    assert NamedParam("e", "k", 0.0, 0.1, 0.0, 1.0, 0.0).at_bound is None    # the null is no bound
+    assert NamedParam("e", "k", 0.0, 0.1, 0.0, 0.0, 0.0, 1.0, 0.0).at_bound is None    # the null is no bound
+
+
+def test_the_parameter_uncertainty_takes_the_larger_of_fit_and_run_scatter_plus_model_form():
+    assert NamedParam("e", "k", 0.5, 0.3, 0.1, 0.4, 0.0, 1.0, 0.0).stderr == pytest.approx(0.5)
+    assert NamedParam("e", "k", 0.5, 0.1, 0.3, 0.4, 0.0, 1.0, 0.0).stderr == pytest.approx(0.5)
+    assert NamedParam("e", "k", 0.5, 0.1, 0.3, 0.0, 0.0, 1.0, 0.0).stderr == pytest.approx(0.3)
+
+
+def test_the_run_jackknife_sees_runs_that_disagree_and_nothing_when_they_agree():
+    # a straight-line fit on three runs; the residual of the joint fit at its solution
+    rng = np.random.default_rng(3)
+    x = np.tile(np.linspace(0.0, 1.0, 20), 3)
+    run_of = np.repeat(["a", "b", "c"], 20)
+    jac = np.stack([np.ones_like(x), x], axis=1)
+
+    def se(y):
+        theta = np.linalg.lstsq(jac, y, rcond=None)[0]
+        return run_jackknife_stderr(jac, jac @ theta - y, run_of)
+
+    agree = 1.0 + 2.0 * x
+    assert np.allclose(se(agree), 0.0, atol=1e-12)
+    # each run's slope differs by about 0.3: the jackknife says so, whatever the noise within runs
+    slopes = np.repeat([1.7, 2.0, 2.3], 20)
+    disagree = 1.0 + slopes * x + 0.01 * rng.standard_normal(len(x))
+    _, s_slope = se(disagree)
+    assert 0.1 < s_slope < 0.4
+    # leaving a run out is exact for a linear model: compare with refitting on the others
+    refits = np.array([np.linalg.lstsq(jac[run_of != g], disagree[run_of != g], rcond=None)[0]
+                       for g in "abc"])
+    assert s_slope == pytest.approx(np.sqrt(2 / 3 * np.sum((refits[:, 1] - refits[:, 1].mean()) ** 2)))

@@ -118,6 +118,22 @@ def default_split(runs, heldout=None) -> Split:
     return Split(fit_runs, validation, test, notes)
 
 
+def run_jackknife_stderr(jac: np.ndarray, residual: np.ndarray, run_of) -> np.ndarray:
+    """Jackknife standard error over runs of a least-squares fit (residual and Jacobian at its
+    solution, ``run_of`` the run of every row): each run left out in turn, the parameters move
+    by one Gauss-Newton step of the fit on the others (no new simulation).  Model form pulls a
+    parameter differently under each run's conditions (speed, load), so this sees a model form
+    the declared tolerance underrates; the fit's own error cannot, its residuals being taken as
+    independent."""
+    run_of = np.asarray(run_of)
+    runs = sorted(set(run_of.tolist()))
+    if len(runs) < 2 or not jac.shape[1]:
+        return np.zeros(jac.shape[1])
+    moves = np.array([-np.linalg.pinv(jac[run_of != g]) @ residual[run_of != g] for g in runs])
+    g = len(runs)
+    return np.sqrt((g - 1) / g * np.sum((moves - moves.mean(axis=0)) ** 2, axis=0))
+
+
 def _f_pvalue(chi2_0: float, chi2_1: float, p: int, dof: int) -> float:
     if chi2_1 >= chi2_0 or dof <= 0 or p <= 0:
         return 1.0
@@ -191,14 +207,25 @@ class Candidate:
 
 @dataclass
 class NamedParam:
-    """A fitted parameter of a named effect with its uncertainty (final fit on the training runs)."""
+    """A fitted parameter of a named effect with its uncertainty (final fit on the training runs):
+    ``stderr`` combines the fit's own (``stderr_fit``), how far the training runs disagree on it
+    (``stderr_runs``, a jackknife over them) and how far declared model form moves it
+    (``stderr_model_form``)."""
     effect: str
     name: str
     value: float
-    stderr: float
+    stderr_fit: float
+    stderr_runs: float
+    stderr_model_form: float
     lo: float
     hi: float
     null: float
+
+    @property
+    def stderr(self) -> float:
+        # the fit's own error and the runs' disagreement both measure scatter the data show, so
+        # the larger stands for both; model form moves the parameter on top of either
+        return math.hypot(max(self.stderr_fit, self.stderr_runs), self.stderr_model_form)
 
     @property
     def interval(self) -> tuple[float, float]:
@@ -499,9 +526,10 @@ class Diagnosis:
         final_all = evaluate(self.replayer, self.t_test_all, final_fit.parts, self.workers)
         nominal_map = evaluate(self.replayer, self.t_map, [], self.workers)
         final_map = evaluate(self.replayer, self.t_map, final_fit.parts, self.workers)
-        se_form = self._model_form_stderr(final_fit)
-        params = [NamedParam(e.id, q.name, float(v), float(math.hypot(se, sf)), q.lo, q.hi, q.null)
-                  for (e, q), v, se, sf in zip(final_fit.spec.params(), final_fit.x, final_fit.stderr, se_form)
+        se_form, se_runs = self._model_form_stderr(final_fit), self._runs_stderr(final_fit)
+        params = [NamedParam(e.id, q.name, float(v), float(se), float(sr), float(sf), q.lo, q.hi, q.null)
+                  for (e, q), v, se, sr, sf in zip(final_fit.spec.params(), final_fit.x, final_fit.stderr, se_runs,
+                                                   se_form)
                   if e.id in selected]
         before, recal_gap, after = (gap(t_test.in_noise_floors(r)) for r in (nominal_test, recal_test, final_test))
         tol_after = gap(final_test)
@@ -549,6 +577,12 @@ class Diagnosis:
         dev = self.tolerance.matrix(t.keys) / t.sigma
         shifts = dev @ np.linalg.pinv(f.jac).T
         return np.sqrt(np.mean(shifts ** 2, axis=0))
+
+    def _runs_stderr(self, f: Fit) -> np.ndarray:
+        t = self.t_train
+        if f.jac is None or f.residual is None or f.jac.shape[0] != len(t.keys):
+            return np.zeros(len(f.x))
+        return run_jackknife_stderr(f.jac, f.residual, [k[0] for k in t.keys])
 
     def _second(self, best: Candidate, tries: list[str]) -> list[Candidate]:
         base_fit = best.fit

@@ -47,6 +47,7 @@ class Fit:
     n: int
     stderr: np.ndarray
     jac: np.ndarray | None = None
+    residual: np.ndarray | None = None
 
     def values(self) -> dict:
         return {e.id: dict(p) for e, p in self.parts}
@@ -126,7 +127,7 @@ def fit(replayer: Replayer, target: Target, spec: Spec, workers: int | None = 1,
     x0 = np.clip(spec.x0(), lo, hi)
     if len(x0) == 0:
         r = fun(x0)
-        return Fit(spec, x0, spec.parts(x0), float(r @ r), len(r), np.zeros(0))
+        return Fit(spec, x0, spec.parts(x0), float(r @ r), len(r), np.zeros(0), residual=r)
     sol = least_squares(fun, x0, jac=jac, bounds=(lo, hi), x_scale=hi - lo, method="trf",
                         max_nfev=max_evaluations, xtol=1e-8, ftol=1e-8, gtol=1e-10)
     r = fun(sol.x)
@@ -137,7 +138,7 @@ def fit(replayer: Replayer, target: Target, spec: Spec, workers: int | None = 1,
         stderr = np.sqrt(np.clip(np.diag(cov), 0, None))
     except np.linalg.LinAlgError:
         stderr = np.full(len(x0), np.nan)
-    return Fit(spec, sol.x, spec.parts(sol.x), chi2, n, stderr, J)
+    return Fit(spec, sol.x, spec.parts(sol.x), chi2, n, stderr, J, r)
 
 
 def _probe_values(q) -> list[float]:

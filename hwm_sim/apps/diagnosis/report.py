@@ -102,8 +102,9 @@ def build_report(res, loaded, effects: dict, dataset: str, config: str, calibrat
                           ("after", res.final_test))}
     by_effect: dict[str, dict] = {}
     for q in v.params:
-        d = by_effect.setdefault(q.effect, {"params": {}, "stderr": {}, "interval": {}})
+        d = by_effect.setdefault(q.effect, {"params": {}, "stderr": {}, "interval": {}, "parts": {}})
         d["params"][q.name], d["stderr"][q.name], d["interval"][q.name] = q.value, q.stderr, list(q.interval)
+        d["parts"][q.name] = {"fit": q.stderr_fit, "runs": q.stderr_runs, "model_form": q.stderr_model_form}
     split = res.split
     before = v.gap_before
     return {
@@ -145,6 +146,7 @@ def build_report(res, loaded, effects: dict, dataset: str, config: str, calibrat
             "not_confirmed": v.not_confirmed, "selection_test_gain": v.selection_test_gain,
             "params": {e: d["params"] for e, d in by_effect.items()},
             "param_stderr": {e: d["stderr"] for e, d in by_effect.items()},
+            "param_stderr_parts": {e: d["parts"] for e, d in by_effect.items()},
             "param_interval": {e: d["interval"] for e, d in by_effect.items()},
             "at_bound": [{"effect": q.effect, "param": q.name, "bound": q.at_bound, "value": q.value}
                          for q in v.params if q.at_bound],
