@@ -526,7 +526,8 @@ class Diagnosis:
         final_all = evaluate(self.replayer, self.t_test_all, final_fit.parts, self.workers)
         nominal_map = evaluate(self.replayer, self.t_map, [], self.workers)
         final_map = evaluate(self.replayer, self.t_map, final_fit.parts, self.workers)
-        se_form, se_runs = self._model_form_stderr(final_fit), self._runs_stderr(final_fit)
+        se_form, se_runs = ((self._model_form_stderr(final_fit), self._runs_stderr(final_fit)) if selected
+                            else (np.zeros(len(final_fit.x)),) * 2)
         params = [NamedParam(e.id, q.name, float(v), float(se), float(sr), float(sf), q.lo, q.hi, q.null)
                   for (e, q), v, se, sr, sf in zip(final_fit.spec.params(), final_fit.x, final_fit.stderr, se_runs,
                                                    se_form)
@@ -568,13 +569,16 @@ class Diagnosis:
 
     def _model_form_stderr(self, f: Fit) -> np.ndarray:
         """How far each parameter moves when the model form differs by one tolerance-ensemble
-        member (linearised: the member's deviation pulled through the fit's Jacobian), RMS over
-        members.  The fit's own standard error assumes independent residuals; model-form
-        residuals are not, and shift a fitted parameter coherently."""
+        member, RMS over members: the member's deviation from the fitted model pulled through
+        the fit's Jacobian (linearised).  The members perturb the fitted model itself, effects
+        included: an effect adds dynamics (a cabinet mode, a gasket) whose features model form
+        moves in ways the nominal model's cannot show.  The fit's own standard error assumes
+        independent residuals; model-form residuals are not, and shift a parameter coherently."""
         t = self.t_train
         if f.jac is None or not len(f.x) or f.jac.shape[0] != len(t.keys):
             return np.zeros(len(f.x))
-        dev = self.tolerance.matrix(t.keys) / t.sigma
+        members = ensemble(self.replayer, self.split.train, self.mapper, members=MEMBERS, parts=f.parts)
+        dev = members.matrix(t.keys) / t.sigma
         shifts = dev @ np.linalg.pinv(f.jac).T
         return np.sqrt(np.mean(shifts ** 2, axis=0))
 

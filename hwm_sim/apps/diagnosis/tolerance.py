@@ -74,13 +74,17 @@ class Tolerance:
         return len(next(iter(self.deviations.values()))) if self.deviations else 0
 
 
-def ensemble(replayer, runs, mapper, members: int = MEMBERS, sizes: Sizes = TOLERANCE) -> Tolerance:
-    """Replay ``members`` perturbed nominal models on every run (``mapper`` runs them in parallel)."""
-    nominal = {r.run_id: replayer.features(r, []) for r in runs}
+def ensemble(replayer, runs, mapper, members: int = MEMBERS, sizes: Sizes = TOLERANCE, parts=()) -> Tolerance:
+    """Replay ``members`` perturbed copies of the model of ``parts`` (default: the nominal one)
+    on every run (``mapper`` runs them in parallel).  A member's differences are drawn for the
+    nominal elements and applied after the first part (the recalibration, when it leads), so
+    every model perturbed shares the members' draws."""
+    parts = list(parts)
+    nominal = {r.run_id: replayer.features(r, parts) for r in runs}
 
     def member(i):
-        part = [(ModelForm(sizes, [SEED, i], label="tolerance"), {})]
-        return {r.run_id: replayer.features(r, part) for r in runs}
+        perturbed = [*parts[:1], (ModelForm(sizes, [SEED, i], label="tolerance"), {}), *parts[1:]]
+        return {r.run_id: replayer.features(r, perturbed) for r in runs}
 
     feats = mapper(member, list(range(members)))
     deviations = {}
