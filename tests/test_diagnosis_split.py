@@ -94,3 +94,26 @@ def test_the_run_jackknife_sees_runs_that_disagree_and_nothing_when_they_agree()
     refits = np.array([np.linalg.lstsq(jac[run_of != g], disagree[run_of != g], rcond=None)[0]
                        for g in "abc"])
     assert s_slope == pytest.approx(np.sqrt(2 / 3 * np.sum((refits[:, 1] - refits[:, 1].mean()) ** 2)))
+
+
+def test_the_tolerance_members_perturb_the_model_they_are_given_after_its_first_part():
+    from hwm_sim.apps.diagnosis.modelform import ModelForm
+    from hwm_sim.apps.diagnosis.tolerance import ensemble
+
+    seen: list[list[str]] = []
+
+    class Replayer:
+        """Features that say which parts built them: 1 per model-form part, 10 per other part."""
+
+        def features(self, run, parts):
+            seen.append([type(e).__name__ if isinstance(e, ModelForm) else e for e, _ in parts])
+            return {("hold", "x", "a1"): sum(1.0 if isinstance(e, ModelForm) else 10.0 for e, _ in parts)}
+
+    rep, runs = Replayer(), [SimpleNamespace(run_id="r1"), SimpleNamespace(run_id="r2")]
+    tol = ensemble(rep, runs, lambda fn, jobs: [fn(j) for j in jobs], members=3,
+                   parts=[("recal", {}), ("cabinet", {})])
+    assert seen[:2] == [["recal", "cabinet"]] * 2                     # the fitted model itself
+    assert all(s == ["recal", "ModelForm", "cabinet"] for s in seen[2:]) and len(seen) == 2 + 3 * 2
+    assert np.array_equal(tol.deviations[("r1", "hold", "x", "a1")], np.ones(3))
+    nominal = ensemble(Replayer(), runs[:1], lambda fn, jobs: [fn(j) for j in jobs], members=2)
+    assert seen[-1] == ["ModelForm"] and nominal.members == 2

@@ -18,7 +18,8 @@
    plus tolerance, the ``SECOND_EFFECT_TRIES`` next candidates are tried on top of it and
    kept under the same tests against the one-effect model, on the validation runs.
 6. The selected model (and the baseline alone) is refitted on all training runs; its
-   parameters carry the standard error of that fit combined with how far model form moves
+   parameters carry the standard error of that fit or, if larger, how far the training runs
+   disagree on them (:func:`run_jackknife_stderr`), combined with how far model form moves
    them (:meth:`Diagnosis._model_form_stderr`).  The test runs then give the reported
    before/after and the verdict status (:class:`Verdict`); they confirm the selection or
    refute it (effects that do not shrink the test-run gap beyond recalibration by ``MIN_GAIN``
