@@ -196,3 +196,20 @@ def test_an_interrupted_run_starts_no_more_cases():
         raise KeyboardInterrupt
     # a plain pool runs all 20 (10 s) before letting go
     assert time.perf_counter() - t0 < 5
+
+
+def test_a_dead_worker_stops_the_tier_with_a_clear_error_and_keeps_the_finished_cases(tmp_path, monkeypatch):
+    from concurrent.futures.process import BrokenProcessPool
+
+    from hwm_sim.apps.diagnosis import benchmark
+    from hwm_sim.apps.diagnosis.benchmark import WorkerLostError
+
+    def mapper(fn, jobs):
+        raise BrokenProcessPool("A process in the process pool was terminated abruptly")
+        yield
+
+    monkeypatch.setattr(benchmark, "_mapper", lambda jobs, scheduler: (contextlib.nullcontext(), mapper))
+    with pytest.raises(WorkerLostError, match=r"clean: a case's worker process died .* kept in .*results\.jsonl: "
+                                               r"run the same command with --resume"):
+        run_benchmark(2, 5, tmp_path / "b", ["clean"], log=lambda m: None)
+    assert (tmp_path / "b" / "clean" / "results.jsonl").exists()

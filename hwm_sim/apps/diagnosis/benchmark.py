@@ -17,6 +17,7 @@ import math
 import shutil
 import time
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
@@ -312,6 +313,10 @@ class ResumeError(AppError):
     """--out holds results that are not this benchmark's."""
 
 
+class WorkerLostError(AppError):
+    """A case's worker process died (killed, out of memory) and took the pool with it."""
+
+
 def _finished_cases(path: Path, seed: int, hidden: list[list[str]], ids: list[str]) -> dict[int, CaseResult]:
     """Cases of an earlier, interrupted run of this same benchmark; anything else there stops it."""
     if not path.exists():
@@ -379,15 +384,21 @@ def run_tier(tier: str, cases: int, seed: int, out: Path, jobs: int = 1, config=
     t0 = time.perf_counter()
     results = list(done.values())
     owner, mapper = _mapper(jobs, scheduler)
-    with owner, open(done_file, "a") as sink:
-        for r in mapper(run_case, jobs_list):
-            results.append(r)
-            sink.write(json.dumps({"seed": seed, "library": ids, **dataclasses.asdict(r)}, default=float) + "\n")
-            sink.flush()
-            shrink = "failed: " + r.error if r.error else f"{r.status}, shrink {r.shrink:.3f}"
-            log(f"{tier} case {r.case:3d}: hidden {r.effects or ['none']}, found {r.found or ['none']}"
-                f"{' (ambiguous with ' + ', '.join(r.ambiguous_with) + ')' if r.ambiguous_with else ''}, "
-                f"{shrink}, {r.seconds_generate + r.seconds_diagnose:.0f} s")
+    try:
+        with owner, open(done_file, "a") as sink:
+            for r in mapper(run_case, jobs_list):
+                results.append(r)
+                sink.write(json.dumps({"seed": seed, "library": ids, **dataclasses.asdict(r)}, default=float) + "\n")
+                sink.flush()
+                shrink = "failed: " + r.error if r.error else f"{r.status}, shrink {r.shrink:.3f}"
+                log(f"{tier} case {r.case:3d}: hidden {r.effects or ['none']}, found {r.found or ['none']}"
+                    f"{' (ambiguous with ' + ', '.join(r.ambiguous_with) + ')' if r.ambiguous_with else ''}, "
+                    f"{shrink}, {r.seconds_generate + r.seconds_diagnose:.0f} s")
+    except BrokenProcessPool as exc:
+        raise WorkerLostError(
+            f"{tier}: a case's worker process died (killed by a signal or out of memory: {exc}); the "
+            f"{len(results) - len(done)} case(s) this run finished are kept in {done_file}: run the same command "
+            "with --resume to continue") from exc
     results.sort(key=lambda r: r.case)
     command = (f"hwm gap-benchmark --tier {tier} --cases {cases} --seed {seed} --out {(shown_out or out).parent} "
                f"--jobs {jobs}")
