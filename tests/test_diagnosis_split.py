@@ -117,3 +117,19 @@ def test_the_tolerance_members_perturb_the_model_they_are_given_after_its_first_
     assert np.array_equal(tol.deviations[("r1", "hold", "x", "a1")], np.ones(3))
     nominal = ensemble(Replayer(), runs[:1], lambda fn, jobs: [fn(j) for j in jobs], members=2)
     assert seen[-1] == ["ModelForm"] and nominal.members == 2
+
+
+def test_a_variant_without_a_rest_pose_is_a_large_gap_not_a_stopped_diagnosis():
+    from hwm_sim.apps.diagnosis.effects import Effect
+    from hwm_sim.apps.diagnosis.replay import Replayer
+    from hwm_sim.core.config import load_config
+    from hwm_sim.core.newton import NoConvergence
+
+    class NoRestPose(Effect):
+        id = "no_rest_pose"
+
+        def edit_model(self, model, p):
+            raise NoConvergence("rest pose of model 6dof: no root near the start")
+
+    run = SimpleNamespace(run_id="r1", cfg=load_config())
+    assert Replayer().features(run, [(NoRestPose(), {})]) == {}

@@ -18,6 +18,7 @@ from hwm_sim.apps.diagnosis.dataset import Run
 from hwm_sim.apps.diagnosis.effects import build_variant, variant_sensors, variant_transforms
 from hwm_sim.core.assembly import RunPlan, assemble_run
 from hwm_sim.core.model import Model
+from hwm_sim.core.newton import NoConvergence
 from hwm_sim.core.samples import RigSamples, TruthSamples
 from hwm_sim.core.sensors import ideal_sensors
 
@@ -103,7 +104,14 @@ class Replayer:
 
     def features(self, run: Run, parts) -> dict:
         """Features of the replay; none when the variant's simulation diverged (a parameter
-        beyond what the fixed step can integrate), which a fit then sees as a large gap."""
-        if not self._simulated(run, parts)[2]:
+        beyond what the fixed step can integrate) or its model has no rest pose, which a fit
+        then sees as a large gap."""
+        try:
+            finite = self._simulated(run, parts)[2]
+        except NoConvergence:
+            # a variant with no rest pose (a probe at the end of a parameter's range) is as far
+            # from the rig as one that diverges, not a reason to stop the diagnosis
+            return {}
+        if not finite:
             return {}
         return run.features_of(self.rig(run, parts))
