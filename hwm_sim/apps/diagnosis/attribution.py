@@ -20,7 +20,7 @@
 6. The selected model (and the baseline alone) is refitted on all training runs; its
    parameters carry the standard error of that fit or, if larger, how far the training runs
    disagree on them (:func:`run_jackknife_stderr`), combined with how far model form moves
-   them (:meth:`Diagnosis._model_form_stderr`).  The test runs then give the reported
+   them (:meth:`Diagnosis._named_params`).  The test runs then give the reported
    before/after and the verdict status (:class:`Verdict`); they confirm the selection or
    refute it (effects that do not shrink the test-run gap beyond recalibration by ``MIN_GAIN``
    are not named), never make it.
@@ -527,12 +527,7 @@ class Diagnosis:
         final_all = evaluate(self.replayer, self.t_test_all, final_fit.parts, self.workers)
         nominal_map = evaluate(self.replayer, self.t_map, [], self.workers)
         final_map = evaluate(self.replayer, self.t_map, final_fit.parts, self.workers)
-        se_form, se_runs = ((self._model_form_stderr(final_fit), self._runs_stderr(final_fit)) if selected
-                            else (np.zeros(len(final_fit.x)),) * 2)
-        params = [NamedParam(e.id, q.name, float(v), float(se), float(sr), float(sf), q.lo, q.hi, q.null)
-                  for (e, q), v, se, sr, sf in zip(final_fit.spec.params(), final_fit.x, final_fit.stderr, se_runs,
-                                                   se_form)
-                  if e.id in selected]
+        params = self._named_params(final_fit, selected)
         before, recal_gap, after = (gap(t_test.in_noise_floors(r)) for r in (nominal_test, recal_test, final_test))
         tol_after = gap(final_test)
         stat_recal, stat_after = statistic(t_test, recal_test), statistic(t_test, final_test)
@@ -568,26 +563,27 @@ class Diagnosis:
                       second, verdict, {s.name: _bootstrap_gap(s.r_val) for s in ranked}, split.notes,
                       self.replayer.simulations, time.perf_counter() - t_start)
 
-    def _model_form_stderr(self, f: Fit) -> np.ndarray:
-        """How far each parameter moves when the model form differs by one tolerance-ensemble
-        member, RMS over members: the member's deviation from the fitted model pulled through
-        the fit's Jacobian (linearised).  The members perturb the fitted model itself, effects
-        included: an effect adds dynamics (a cabinet mode, a gasket) whose features model form
-        moves in ways the nominal model's cannot show.  The fit's own standard error assumes
-        independent residuals; model-form residuals are not, and shift a parameter coherently."""
+    def _named_params(self, f: Fit, selected: list[str]) -> list[NamedParam]:
+        """The ``selected`` effects' parameters of the final fit ``f``, each with the fit's own
+        standard error, how far the training runs disagree on it (:func:`run_jackknife_stderr`)
+        and how far model form moves it: every tolerance-ensemble member's deviation from the
+        fitted model pulled through the fit's Jacobian (linearised), RMS over members.  The
+        members perturb the fitted model itself, effects included: an effect adds dynamics (a
+        cabinet mode, a gasket) whose features model form moves in ways the nominal model's
+        cannot show.  The fit's own standard error assumes independent residuals; model-form
+        residuals are not, and shift a parameter coherently."""
+        if not selected:
+            return []
         t = self.t_train
-        if f.jac is None or not len(f.x) or f.jac.shape[0] != len(t.keys):
-            return np.zeros(len(f.x))
-        members = ensemble(self.replayer, self.split.train, self.mapper, members=MEMBERS, parts=f.parts)
-        dev = members.matrix(t.keys) / t.sigma
-        shifts = dev @ np.linalg.pinv(f.jac).T
-        return np.sqrt(np.mean(shifts ** 2, axis=0))
-
-    def _runs_stderr(self, f: Fit) -> np.ndarray:
-        t = self.t_train
-        if f.jac is None or f.residual is None or f.jac.shape[0] != len(t.keys):
-            return np.zeros(len(f.x))
-        return run_jackknife_stderr(f.jac, f.residual, [k[0] for k in t.keys])
+        se_form = se_runs = np.zeros(len(f.x))
+        if f.jac is not None and f.residual is not None and len(f.x) and f.jac.shape[0] == len(t.keys):
+            members = ensemble(self.replayer, self.split.train, self.mapper, members=MEMBERS, parts=f.parts)
+            shifts = (members.matrix(t.keys) / t.sigma) @ np.linalg.pinv(f.jac).T
+            se_form = np.sqrt(np.mean(shifts ** 2, axis=0))
+            se_runs = run_jackknife_stderr(f.jac, f.residual, [k[0] for k in t.keys])
+        return [NamedParam(e.id, q.name, float(v), float(se), float(sr), float(sf), q.lo, q.hi, q.null)
+                for (e, q), v, se, sr, sf in zip(f.spec.params(), f.x, f.stderr, se_runs, se_form)
+                if e.id in selected]
 
     def _second(self, best: Candidate, tries: list[str]) -> list[Candidate]:
         base_fit = best.fit
