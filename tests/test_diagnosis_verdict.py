@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from hwm_sim.apps.diagnosis import attribution
-from hwm_sim.apps.diagnosis.attribution import MIN_GAIN, Diagnosis, Split, model_form_bar
+from hwm_sim.apps.diagnosis.attribution import MIN_GAIN, Diagnosis, NamedParam, Split, model_form_bar
 from hwm_sim.apps.diagnosis.fit import Fit, Spec
 
 
@@ -66,7 +66,7 @@ def by_label(monkeypatch):
 
 def _verdict(d: Diagnosis):
     split = Split([], [], [])
-    return d._result(split, _fit("recal"), _fit("final"), [], [], ["door_gasket"], [], [], 0.0).verdict
+    return d._result(split, _fit("recal"), _fit("final"), [], [], ["door_gasket"], [], [], [], [], 0.0).verdict
 
 
 def test_an_effect_that_does_not_help_on_the_test_runs_is_not_named(by_label):
@@ -92,3 +92,38 @@ def test_an_effect_the_test_runs_confirm_is_named(by_label):
     d = by_label({"nominal": np.full(20, 10.0), "recal": np.full(20, 5.0), "final": np.full(20, 3.0)})
     v = _verdict(d)
     assert v.status == "partially_explained" and v.effects == ["door_gasket"]
+
+
+def _named(monkeypatch, values: dict):
+    """Diagnosis._named with training refits that keep their fit and parameters made by hand:
+    ``values`` {effect: [(value, stderr), ...]}, null 0, range [-1, 1]."""
+    d = _diagnosis({})
+    monkeypatch.setattr(d, "_on_train", lambda fits: fits, raising=False)
+    monkeypatch.setattr(d, "_named_params", lambda f, selected: [
+        NamedParam(e, f"{e}_{i}", v, se, 0.0, 0.0, -1.0, 1.0, 0.0)
+        for e in selected for i, (v, se) in enumerate(values[e])], raising=False)
+    fits = {("a",): _fit("a"), ("b",): _fit("b"), ("a", "b"): _fit("a+b"), ("b", "a"): _fit("b+a")}
+    return lambda selected: d._named(_fit("recal"), fits, selected)
+
+
+def test_an_effect_whose_every_parameter_interval_holds_its_null_is_not_named(monkeypatch):
+    named = _named(monkeypatch, {"a": [(0.3, 0.1), (0.01, 0.1)], "b": [(0.15, 0.1), (-0.1, 0.1)]})
+    # one parameter clear of its null is enough to name it
+    _, final, kept, params, indistinct = named(["a"])
+    assert kept == ["a"] and indistinct == [] and final.parts == ["a"] and len(params) == 2
+    # b's intervals (+- 2 s.e.) both hold 0: the calibrated model is the recalibrated one
+    _, final, kept, params, indistinct = named(["b"])
+    assert kept == [] and indistinct == ["b"] and final.parts == ["recal"] and params == []
+    # a second effect that cannot be told from no effect leaves the first alone, refitted
+    _, final, kept, params, indistinct = named(["a", "b"])
+    assert kept == ["a"] and indistinct == ["b"] and final.parts == ["a"] and {q.effect for q in params} == {"a"}
+    # the second effect was judged on top of the first: without it, neither is named
+    _, final, kept, params, indistinct = named(["b", "a"])
+    assert kept == [] and indistinct == ["b"] and final.parts == ["recal"] and params == []
+
+
+def test_a_verdict_says_which_effect_could_not_be_told_from_no_effect(by_label):
+    d = by_label({"nominal": np.full(20, 10.0), "recal": np.full(20, 1.5)})
+    v = d._result(Split([], [], []), _fit("recal"), _fit("recal"), [], [], [], [], [], [], ["b"], 0.0).verdict
+    assert v.status == "no_gap" and v.effects == [] and v.indistinct == ["b"]
+    assert "b won the selection" in v.reason and "holds its null" in v.reason

@@ -20,7 +20,8 @@
 6. The selected model (and the baseline alone) is refitted on all training runs; its
    parameters carry the standard error of that fit or, if larger, how far the training runs
    disagree on them (:func:`run_jackknife_stderr`), combined with how far model form moves
-   them (:meth:`Diagnosis._named_params`).  The test runs then give the reported
+   them (:meth:`Diagnosis._named_params`).  An effect whose every parameter interval holds
+   its null is not named (:meth:`Diagnosis._named`).  The test runs then give the reported
    before/after and the verdict status (:class:`Verdict`); they confirm the selection or
    refute it (effects that do not shrink the test-run gap beyond recalibration by ``MIN_GAIN``
    are not named), never make it.
@@ -234,6 +235,12 @@ class NamedParam:
         return max(self.lo, self.value - half), min(self.hi, self.value + half)
 
     @property
+    def holds_null(self) -> bool:
+        """The interval includes the null: the data cannot tell this parameter from no effect."""
+        lo, hi = self.interval
+        return lo <= self.null <= hi
+
+    @property
     def at_bound(self) -> str | None:
         tol = AT_BOUND * (self.hi - self.lo)
         for side, bound in (("lo", self.lo), ("hi", self.hi)):
@@ -262,6 +269,7 @@ class Verdict:
     residual: list[dict]              # where the test residual after the effects lies
     not_confirmed: list[str]          # selected on the validation runs, refuted by the test runs
     selection_test_gain: float        # 1 - tolerance gap with the selected effects / recalibrated only
+    indistinct: list[str]             # selected, but every parameter's interval holds its null: not named
 
 
 @dataclass
@@ -492,24 +500,40 @@ class Diagnosis:
                 if chosen:
                     selected.append(chosen[0].name)
                     second_ambiguous = self._ambiguous(chosen[0], second)
-        recal_final, final_fit = self._final(recal_fit, scored, second, selected)
+        fits = {s.effects: s.fit for s in [*scored, *second]}
+        recal_final, final_fit, kept, params, indistinct = self._named(recal_fit, fits, selected)
+        if kept != selected:
+            selected, second_ambiguous = kept, []
+            ambiguous = ambiguous if kept else []
         return self._result(split, recal_final, final_fit, ranked, second, selected, ambiguous, second_ambiguous,
-                            t_start)
+                            params, indistinct, t_start)
 
-    def _final(self, recal_fit: Fit, scored, second, selected) -> tuple[Fit, Fit]:
-        """The baseline alone and the selected model, refitted on every training run."""
-        chosen = {s.effects: s for s in list(scored) + list(second)}.get(tuple(selected))
-        specs = [Spec(recal_fit.spec.effects, recal_fit.spec.free, recal_fit.values())]
-        if chosen is not None:
-            specs.append(Spec(chosen.fit.spec.effects, chosen.fit.spec.free, chosen.fit.values()))
+    def _named(self, recal_fit: Fit, fits: dict, selected: list[str]):
+        """The baseline and the ``selected`` model (``fits`` by effects) refitted on every training
+        run, the effects that stay named, their parameters, and those that do not: an effect
+        whose every parameter interval holds its null cannot be told from no effect.  A second
+        effect was judged on top of the first, so it goes with it."""
+        recal_final, *chosen = self._on_train([recal_fit] + ([fits[tuple(selected)]] if selected else []))
+        final_fit = chosen[0] if chosen else recal_final
+        params = self._named_params(final_fit, selected)
+        indistinct = [e for e in selected if all(q.holds_null for q in params if q.effect == e)]
+        if not indistinct:
+            return recal_final, final_fit, selected, params, []
+        kept = selected[:1] if selected[0] not in indistinct else []
+        self.log(f"{' + '.join(indistinct)}: every parameter's interval holds its null, so "
+                 f"{'only ' + kept[0] + ' is' if kept else 'no effect is'} named")
+        final_fit = self._on_train([fits[tuple(kept)]])[0] if kept else recal_final
+        return recal_final, final_fit, kept, self._named_params(final_fit, kept), indistinct
+
+    def _on_train(self, fits: list[Fit]) -> list[Fit]:
+        """``fits`` refitted on every training run, each from where the fit runs left it."""
         if self.split.train == self.split.fit:
-            fits = [recal_fit] + ([chosen.fit] if chosen is not None else [])
-        else:
-            fits = self.mapper(lambda spec: self._fit(self.t_train, spec, polish=True), specs)
-        return fits[0], fits[-1]
+            return fits
+        specs = [Spec(f.spec.effects, f.spec.free, f.values()) for f in fits]
+        return self.mapper(lambda spec: self._fit(self.t_train, spec, polish=True), specs)
 
     def _result(self, split, recal_fit, final_fit, ranked, second, selected, ambiguous, second_ambiguous,
-                t_start) -> Result:
+                params, indistinct, t_start) -> Result:
         t_test = self.t_test
         nominal_test, recal_test, final_test = (evaluate(self.replayer, t_test, parts, self.workers)
                                                 for parts in ([], recal_fit.parts, final_fit.parts))
@@ -521,13 +545,12 @@ class Diagnosis:
         # validation runs are not named, and the calibrated model is the recalibrated one
         rejected = list(selected) if selected and not gain >= MIN_GAIN else []
         if rejected:
-            selected, ambiguous, second_ambiguous = [], [], []
+            selected, ambiguous, second_ambiguous, params = [], [], [], []
             final_fit, final_test = recal_fit, recal_test
         nominal_all = evaluate(self.replayer, self.t_test_all, [], self.workers)
         final_all = evaluate(self.replayer, self.t_test_all, final_fit.parts, self.workers)
         nominal_map = evaluate(self.replayer, self.t_map, [], self.workers)
         final_map = evaluate(self.replayer, self.t_map, final_fit.parts, self.workers)
-        params = self._named_params(final_fit, selected)
         before, recal_gap, after = (gap(t_test.in_noise_floors(r)) for r in (nominal_test, recal_test, final_test))
         tol_after = gap(final_test)
         stat_recal, stat_after = statistic(t_test, recal_test), statistic(t_test, final_test)
@@ -535,7 +558,10 @@ class Diagnosis:
         where = ", ".join(f"{e['name']} ({100 * e['share']:.0f} %)" for e in residual if e["by"] == "channel")
         why_none = (f"{' + '.join(rejected)} won on the validation runs but shrink the test-run gap beyond "
                     f"recalibration by {100 * gain:.0f} % (named from {100 * MIN_GAIN:.0f} %), so no effect is "
-                    "named" if rejected else "no candidate effect is significant")
+                    "named" if rejected else
+                    f"{' + '.join(indistinct)} won the selection, but every parameter interval of "
+                    f"{indistinct[0]} (+- {INTERVAL_SE:g} standard errors) holds its null, so no effect is named"
+                    if indistinct else "no candidate effect is significant")
         if not selected:
             if stat_recal <= threshold:
                 status, reason = "no_gap", (f"{why_none}; the recalibrated nominal model is within noise and the "
@@ -555,7 +581,8 @@ class Diagnosis:
                 f"{stat_after:.3g} remains (explained below {threshold:.3g}), mostly in {where}: the effects library "
                 f"does not explain the rest")
         verdict = Verdict(status, reason, selected, ambiguous, second_ambiguous, params, before, recal_gap, after,
-                          tol_recal, tol_after, stat_recal, stat_after, threshold, residual, rejected, gain)
+                          tol_recal, tol_after, stat_recal, stat_after, threshold, residual, rejected, gain,
+                          indistinct)
         self.log(f"verdict: {status}: {reason}")
         return Result(split, self.tolerance, self.t_map, nominal_map, final_map, t_test, self.t_test_all,
                       nominal_test, recal_test, final_test, nominal_all, final_all, recal_fit, final_fit,

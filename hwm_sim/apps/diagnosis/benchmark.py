@@ -207,6 +207,7 @@ class CaseResult:
     seconds_diagnose: float
     error: str | None = None
     not_confirmed: list[str] = dataclasses.field(default_factory=list)
+    indistinct: list[str] = dataclasses.field(default_factory=list)
 
 
 def run_case(job: CaseJob) -> CaseResult:
@@ -244,7 +245,7 @@ def run_case(job: CaseJob) -> CaseResult:
         heldout_gap_recalibrated_only=v.get("heldout_gap_recalibrated_only"),
         tolerance_gap_after=v.get("tolerance_gap_after"), tolerance_threshold=v.get("tolerance_threshold"),
         top_localization=top, seconds_generate=t_gen, seconds_diagnose=seconds, error=error,
-        not_confirmed=v.get("not_confirmed", []))
+        not_confirmed=v.get("not_confirmed", []), indistinct=v.get("indistinct_from_null", []))
 
 
 def _covered(r: CaseResult, effect: str) -> bool:

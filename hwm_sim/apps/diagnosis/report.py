@@ -143,7 +143,8 @@ def build_report(res, loaded, effects: dict, dataset: str, config: str, calibrat
         "verdict": {
             "status": v.status, "reason": v.reason,
             "effects": v.effects, "ambiguous_with": v.ambiguous_with, "second_ambiguous_with": v.second_ambiguous_with,
-            "not_confirmed": v.not_confirmed, "selection_test_gain": v.selection_test_gain,
+            "not_confirmed": v.not_confirmed, "indistinct_from_null": v.indistinct,
+            "selection_test_gain": v.selection_test_gain,
             "params": {e: d["params"] for e, d in by_effect.items()},
             "param_stderr": {e: d["stderr"] for e, d in by_effect.items()},
             "param_stderr_parts": {e: d["parts"] for e, d in by_effect.items()},
@@ -196,10 +197,14 @@ def report_md(rep: dict, plots: list[str]) -> str:
         for b in v["at_bound"]:
             lines.append(f"- **at a bound**: `{b['effect']}.{b['param']}` = {_fmt(b['value'])} sits at its "
                          f"{'lower' if b['bound'] == 'lo' else 'upper'} bound: the true value may lie beyond")
-    elif v["not_confirmed"]:
+    if v["indistinct_from_null"]:
+        lines.append(f"**Not named**: {', '.join(v['indistinct_from_null'])} won the selection on the training "
+                     "runs, but every parameter interval of it holds the parameter's null: the data cannot tell "
+                     "it from no effect.")
+    if v["not_confirmed"]:
         lines.append(f"**No effect named**: {', '.join(v['not_confirmed'])} won on the validation runs but the "
                      "test runs do not confirm it (see the reason above).")
-    else:
+    elif not v["effects"] and not v["indistinct_from_null"]:
         lines.append("**No candidate effect is significant.**")
     lines += ["", "| test runs | gap | shrink | tolerance gap |", "|---|---:|---:|---:|",
               f"| nominal model as configured | {_fmt(v['heldout_gap_before'])} | | |",
