@@ -95,7 +95,10 @@ def run_graph(work: Path, domain: int, duration: float, rtf: float, with_consume
         th1 = {p.name: thread_cpu_s(p.proc.pid) for p in procs}
         status = dict(monitor.sim())
         (w0, s0), (w1, s1) = monitor.clock_first, monitor.clock_last
+        # /clock as a subscriber saw it, and sim_node's own account from its first batch to its last:
+        # a subscriber of an as-fast-as-possible run keeps only the /clock messages it can take
         out.update(wall_s=w1 - w0, sim_s=(s1 - s0) * 1e-9, sim_s_per_wall_s=(s1 - s0) * 1e-9 / (w1 - w0),
+                   run_sim_s_per_wall_s=status["run_real_time_factor"],
                    cpu_percent={n: round(100 * (c1[n] - c0[n]) / wall, 1) for n in c0},
                    lateness_p99_ms=float(status["lateness_p99_ms"]), lateness_max_ms=float(status["lateness_max_ms"]),
                    overruns=int(status["overruns"]), samples_published=int(status["samples_published"]),
@@ -117,8 +120,9 @@ def run_graph(work: Path, domain: int, duration: float, rtf: float, with_consume
             while time.monotonic() < end and missing_tail(last(), topics, final):
                 monitor.executor.spin_once(timeout_sec=0.1)
             out["recorder_drain_s"] = time.monotonic() - t_drain
-            # until everything is in the bag: what a user waiting for the bag gets
-            out["end_to_end_sim_s_per_wall_s"] = duration / (out["wall_s"] + out["recorder_drain_s"])
+            # until everything is in the bag: what a user waiting for the bag gets (the run's start
+            # and end as the 1 Hz status showed them: each end late by up to a second, alike)
+            out["end_to_end_sim_s_per_wall_s"] = duration / (wall + out["recorder_drain_s"])
     finally:
         monitor.close()
         logs = {}

@@ -68,17 +68,18 @@ def test_model_form_at_zero_size_is_the_nominal_model_and_otherwise_moves_every_
 
 
 def _result(case, effects, found, shrink=0.9, error=None, status="explained", left_out=(), params=None,
-            interval=None):
+            interval=None, indistinct=()):
     return CaseResult(case=case, tier="clean", effects=effects, params=params or {}, nuisance={}, noise_factor=1.0,
                       highpass_hz=None, footprint=["x"], left_out=list(left_out), found=found, status=status,
                       ambiguous_with=[], second_ambiguous_with=[], found_params={}, found_interval=interval or {},
                       at_bound=[], shrink=shrink, heldout_gap_before=10.0, heldout_gap_after=10.0 * (1 - shrink),
                       heldout_gap_recalibrated_only=5.0, tolerance_gap_after=1.0, tolerance_threshold=1.5,
-                      top_localization="x", seconds_generate=1.0, seconds_diagnose=2.0, error=error)
+                      top_localization="x", seconds_generate=1.0, seconds_diagnose=2.0, error=error,
+                      indistinct=list(indistinct))
 
 
 def test_scores_count_hits_false_claims_spurious_seconds_and_failures():
-    results = [_result(0, [], [], status="no_gap"), _result(1, [], ["door_gasket"]),
+    results = [_result(0, [], [], status="no_gap", indistinct=["mass_error"]), _result(1, [], ["door_gasket"]),
                _result(2, ["door_gasket"], ["door_gasket"], params={"door_gasket": {"stiffness_N_m": 5.0}},
                        interval={"door_gasket": {"stiffness_N_m": [4.0, 6.0]}}),
                _result(3, ["door_gasket"], ["mass_error"]),
@@ -96,6 +97,7 @@ def test_scores_count_hits_false_claims_spurious_seconds_and_failures():
     assert s["wrong_explained_rate"] == pytest.approx(2 / 7)
     assert s["parameter_coverage"] == pytest.approx(1 / 5)       # only case 2 has an interval
     assert s["statuses"]["explained"] == 5
+    assert s["indistinct_from_null"] == {"hidden": 0, "not_hidden": 1}
 
 
 def test_leaving_the_hidden_effect_out_makes_any_explained_wrong():

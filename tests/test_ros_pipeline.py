@@ -190,6 +190,8 @@ def test_commands_reached_the_simulator_and_nothing_was_dropped(live_bag):
     # (a fallback on a loaded machine is allowed: it is reported, and recovers on the next command)
     final = live_bag["statuses"][-1][3]
     assert final["state"] == "finished" and int(final["commands_received"]) > 0, final
+    # paced at real time, the whole run cannot have gone faster than the wall clock (beyond a batch)
+    assert 0.0 < float(final["run_real_time_factor"]) <= 1.05, final
     assert final["dampers"] == "passive (commanded)" or final["dampers"].startswith("passive fallback"), final
     lines = [ln for ln in live_bag["recorder_log"].splitlines() if ln.startswith("  /")]
     assert lines, live_bag["recorder_log"]

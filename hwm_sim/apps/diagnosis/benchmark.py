@@ -301,6 +301,9 @@ def score(results: list[CaseResult], ids: list[str]) -> dict:
                                           or any(e not in ids for e in r.effects))),
         "parameter_coverage": float(np.mean([_covered(r, e) for r, e in named])) if named else None,
         "named_effects_at_bound": sum(1 for r in results for b in r.at_bound),
+        # effects the selection chose but did not name, every parameter interval holding its null
+        "indistinct_from_null": {"hidden": sum(e in r.effects for r in results for e in r.indistinct),
+                                 "not_hidden": sum(e not in r.effects for r in results for e in r.indistinct)},
         "localization_precision": rate(effectful, lambda r: r.top_localization in r.footprint),
         "confusion_matrix": {"rows_true_columns_found": labels, "counts": confusion},
         "per_effect_top1": {e: rate([r for r in nameable if r.effects == [e]], lambda r, e=e: r.found[:1] == [e])
