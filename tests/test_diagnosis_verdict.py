@@ -127,3 +127,46 @@ def test_a_verdict_says_which_effect_could_not_be_told_from_no_effect(by_label):
     v = d._result(Split([], [], []), _fit("recal"), _fit("recal"), [], [], [], [], [], [], ["b"], 0.0).verdict
     assert v.status == "no_gap" and v.effects == [] and v.indistinct == ["b"]
     assert "b won the selection" in v.reason and "holds its null" in v.reason
+
+
+class _Effect:
+    def __init__(self, eid):
+        self.id, self.params = eid, ()
+
+    def null_params(self):
+        return {}
+
+
+def _second_stage(monkeypatch, polished_chi2: float):
+    """Diagnosis._second with fits made by hand: the first effect's fit has chi-square 10, one
+    more polish of it ``polished_chi2``; returns (reference, what each pair was judged against)."""
+    d = _diagnosis({})
+    d.effects, d.recal, d.t_fit, d.t_val = {"a": _Effect("a"), "b": _Effect("b")}, _Effect("recal"), None, None
+    d.mapper = lambda f, xs: [f(x) for x in xs]
+    first = Fit(Spec([], [], {}), np.zeros(0), [(_Effect("a"), {})], 10.0, 20, np.zeros(0))
+    polished = Fit(Spec([], [], {}), np.zeros(0), [(_Effect("a polished"), {})], polished_chi2, 20, np.zeros(0))
+    monkeypatch.setattr(d, "_fit", lambda target, spec, base=None, polish=False: polished if polish else first,
+                        raising=False)
+    monkeypatch.setattr(attribution, "evaluate", lambda replayer, target, parts, workers=1: np.full(4, 2.0))
+    monkeypatch.setattr(attribution, "probe_start", lambda replayer, target, spec, eff: spec)
+    judged = []
+
+    def score(effects, f, ref_fit, ref_val, p):
+        judged.append(ref_fit)
+        return attribution.Candidate(effects, f, p, ref_val, 0.0, 0.0, 1.0, 0.0, False, 0.0, np.zeros(0))
+    monkeypatch.setattr(d, "_score", score, raising=False)
+    monkeypatch.setattr(d, "_judge", lambda scored: None, raising=False)
+    monkeypatch.setattr(d, "_polish", lambda scored, ref_fit, ref_val: scored, raising=False)
+    monkeypatch.setattr(d, "log", lambda m: None, raising=False)
+    best = attribution.Candidate(("a",), first, 0, np.full(4, 3.0), 0.0, 0.0, 3.0, 0.5, False, 0.5, np.zeros(0))
+    ref, _ = d._second(best, ["b"])
+    return ref, judged
+
+
+def test_a_second_effect_is_judged_against_the_first_polished_once_more(monkeypatch):
+    # the pair fits go on converging the first effect: its reference must have had that chance
+    ref, judged = _second_stage(monkeypatch, polished_chi2=6.0)
+    assert list(ref.values()) == ["a polished"] and [list(f.values()) for f in judged] == [["a polished"]]
+    # a polish that does not improve leaves the first fit as it was
+    ref, judged = _second_stage(monkeypatch, polished_chi2=12.0)
+    assert list(ref.values()) == ["a"] and [list(f.values()) for f in judged] == [["a"]]

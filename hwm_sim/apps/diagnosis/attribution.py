@@ -16,7 +16,9 @@
    best's (F test at ``AMBIGUITY_P``) are reported together as ambiguous.
 5. Forward selection: only while the chosen effect leaves a validation residual beyond noise
    plus tolerance, the ``SECOND_EFFECT_TRIES`` next candidates are tried on top of it and
-   kept under the same tests against the one-effect model, on the validation runs.
+   kept under the same tests against the one-effect model, on the validation runs.  That
+   reference is the chosen effect's fit polished once more: the pair fits go on converging
+   the first effect's parameters, which must not count for the second.
 6. The selected model (and the baseline alone) is refitted on all training runs; its
    parameters carry the standard error of that fit or, if larger, how far the training runs
    disagree on them (:func:`run_jackknife_stderr`), combined with how far model form moves
@@ -485,6 +487,7 @@ class Diagnosis:
                      f"{'  significant' if s.significant else ''}{'  (at its null)' if s.at_null else ''}")
         val_threshold = self.val_threshold = self.tolerance.threshold(self.t_val)
         selected, ambiguous, second_ambiguous, second = [], [], [], []
+        best_fit: Fit | None = None        # the first effect's fit, polished once more for a second
         significant = [s for s in ranked if s.significant]
         if significant:
             best = significant[0]
@@ -495,12 +498,14 @@ class Diagnosis:
             self.log(f"validation gap left by {best.name}: {best.val_gap:.3g}, statistic "
                      f"{statistic(self.t_val, best.r_val):.3g} (explained below {val_threshold:.3g})")
             if tries and statistic(self.t_val, best.r_val) > val_threshold:
-                second = self._second(best, tries)
+                best_fit, second = self._second(best, tries)
                 chosen = [s for s in sorted(second, key=lambda s: s.val_gap) if s.significant]
                 if chosen:
                     selected.append(chosen[0].name)
                     second_ambiguous = self._ambiguous(chosen[0], second)
         fits = {s.effects: s.fit for s in [*scored, *second]}
+        if best_fit is not None:
+            fits[(selected[0],)] = best_fit
         recal_final, final_fit, kept, params, indistinct = self._named(recal_fit, fits, selected)
         if kept != selected:
             selected, second_ambiguous = kept, []
@@ -612,9 +617,17 @@ class Diagnosis:
                 for (e, q), v, se, sr, sf in zip(f.spec.params(), f.x, f.stderr, se_runs, se_form)
                 if e.id in selected]
 
-    def _second(self, best: Candidate, tries: list[str]) -> list[Candidate]:
-        base_fit = best.fit
+    def _second(self, best: Candidate, tries: list[str]) -> tuple[Fit, list[Candidate]]:
+        """The one-effect reference and the ``tries`` fitted on top of it.  The pair fits go on
+        converging the first effect's own parameters; the reference gets the same chance
+        first (one more polish of ``best``), or that convergence is credited to the second."""
         first = self.effects[best.name]
+        again = self._fit(self.t_fit, Spec(best.fit.spec.effects, best.fit.spec.free, best.fit.values()),
+                          polish=True)
+        base_fit = again if again.chi2 < best.fit.chi2 else best.fit
+        base_val = evaluate(self.replayer, self.t_val, base_fit.parts) if base_fit is again else best.r_val
+        self.log(f"{best.name} polished once more as the reference: fit-run chi-square {best.fit.chi2:.4g} -> "
+                 f"{base_fit.chi2:.4g}, validation gap {best.val_gap:.3g} -> {gap(base_val):.3g}")
 
         def add(cid):
             eff = self.effects[cid]
@@ -622,15 +635,15 @@ class Diagnosis:
             start[cid] = eff.null_params()
             spec = probe_start(self.replayer, self.t_fit, Spec([self.recal, first, eff],
                                                                [self.recal.id, first.id, cid], start), eff)
-            return self._score((first.id, cid), self._fit(self.t_fit, spec, base_fit), base_fit, best.r_val,
+            return self._score((first.id, cid), self._fit(self.t_fit, spec, base_fit), base_fit, base_val,
                                len(eff.params))
 
         scored = self.mapper(add, tries)
         self._judge(scored)
-        scored = self._polish(scored, base_fit, best.r_val)
+        scored = self._polish(scored, base_fit, base_val)
         for s in scored:
             self.log(f"  + {'+'.join(s.effects):<28} validation gap {s.val_gap:.3g}  p {s.p_adjusted:.2g}  fit-run "
                      f"gain {s.fit_gain:.2f} (model form alone up to {s.model_form_gain:.2f}, "
                      f"bar {s.model_form_bar:.2f})"
                      f"{'  significant' if s.significant else ''}")
-        return scored
+        return base_fit, scored
