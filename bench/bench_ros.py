@@ -94,11 +94,17 @@ def run_graph(work: Path, domain: int, duration: float, rtf: float, with_consume
         c1 = {p.name: cpu_s(p.proc.pid) for p in procs}
         th1 = {p.name: thread_cpu_s(p.proc.pid) for p in procs}
         status = dict(monitor.sim())
-        (w0, s0), (w1, s1) = monitor.clock_first, monitor.clock_last
         # /clock as a subscriber saw it, and sim_node's own account from its first batch to its last:
-        # a subscriber of an as-fast-as-possible run keeps only the /clock messages it can take
-        out.update(wall_s=w1 - w0, sim_s=(s1 - s0) * 1e-9, sim_s_per_wall_s=(s1 - s0) * 1e-9 / (w1 - w0),
-                   run_sim_s_per_wall_s=status["run_real_time_factor"],
+        # a subscriber of an as-fast-as-possible run keeps only the /clock messages it can take,
+        # and may get none
+        if monitor.clock_first and monitor.clock_last and monitor.clock_last[0] > monitor.clock_first[0]:
+            (w0, s0), (w1, s1) = monitor.clock_first, monitor.clock_last
+            out.update(clock_wall_s=w1 - w0, clock_sim_s=(s1 - s0) * 1e-9,
+                       sim_s_per_wall_s=(s1 - s0) * 1e-9 / (w1 - w0))
+        else:
+            out.update(clock_wall_s=None, clock_sim_s=None, sim_s_per_wall_s=None)
+        run_factor = float(status["run_real_time_factor"])
+        out.update(run_sim_s_per_wall_s=run_factor,
                    cpu_percent={n: round(100 * (c1[n] - c0[n]) / wall, 1) for n in c0},
                    lateness_p99_ms=float(status["lateness_p99_ms"]), lateness_max_ms=float(status["lateness_max_ms"]),
                    overruns=int(status["overruns"]), samples_published=int(status["samples_published"]),
@@ -120,9 +126,10 @@ def run_graph(work: Path, domain: int, duration: float, rtf: float, with_consume
             while time.monotonic() < end and missing_tail(last(), topics, final):
                 monitor.executor.spin_once(timeout_sec=0.1)
             out["recorder_drain_s"] = time.monotonic() - t_drain
-            # until everything is in the bag: what a user waiting for the bag gets (the run's start
-            # and end as the 1 Hz status showed them: each end late by up to a second, alike)
-            out["end_to_end_sim_s_per_wall_s"] = duration / (wall + out["recorder_drain_s"])
+            # until everything is in the bag: what a user waiting for the bag gets (the run as
+            # sim_node timed it, then the drain from the 1 Hz status's "finished": up to a second
+            # of it is missed)
+            out["end_to_end_sim_s_per_wall_s"] = duration / (duration / run_factor + out["recorder_drain_s"])
     finally:
         monitor.close()
         logs = {}
