@@ -513,7 +513,8 @@ class Diagnosis:
         return self._result(split, recal_final, final_fit, ranked, second, selected, ambiguous, second_ambiguous,
                             params, indistinct, t_start)
 
-    def _named(self, recal_fit: Fit, fits: dict, selected: list[str]):
+    def _named(self, recal_fit: Fit, fits: dict, selected: list[str]
+               ) -> tuple[Fit, Fit, list[str], list[NamedParam], list[str]]:
         """The baseline and the ``selected`` model (``fits`` by effects) refitted on every training
         run, the effects that stay named, their parameters, and those that do not: an effect
         whose every parameter interval holds its null cannot be told from no effect.  A second
