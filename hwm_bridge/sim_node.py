@@ -116,9 +116,9 @@ class SimNode(Node):
         self.steady = steady_clock()
         self.lateness = Lateness()
         self.achieved = RateMeter(self.steady.now().nanoseconds, self.sim.t)
-        # (wall ns, sim s) at the first batch and wall ns at the end of the latest: the whole
-        # run's factor, which a 1 Hz status cannot give for a run shorter than a few seconds
-        self.first_batch: tuple[int, float] | None = None
+        # from the first batch to the end of the latest: the whole run's factor, which a 1 Hz
+        # status cannot give for a run shorter than a few seconds
+        self.run_meter: RateMeter | None = None
         self.last_batch_ns = 0
         self.t_start_wait = self.steady.now().nanoseconds
         self.holding = False
@@ -289,8 +289,8 @@ class SimNode(Node):
             self.run.reached(self.sim.t)
             return True
         dt = n * self.sim.sample_period
-        if self.first_batch is None:
-            self.first_batch = (self.steady.now().nanoseconds, self.sim.t)
+        if self.run_meter is None:
+            self.run_meter = RateMeter(self.steady.now().nanoseconds, self.sim.t)
         commands, fell_back = self.watchdog.levels(self.sim.t)
         if fell_back:
             self.get_logger().warning(f"{self.watchdog.describe()}: dampers fall back to passive")
@@ -309,13 +309,6 @@ class SimNode(Node):
         if self.run.reached(self.sim.t):
             self.get_logger().info(f"reached duration_s = {self.run.duration_s:g} s")
         return complete
-
-    def _run_factor(self) -> float:
-        """Simulated over wall seconds from the first batch to the latest (pauses included)."""
-        if self.first_batch is None or self.last_batch_ns <= self.first_batch[0]:
-            return math.nan
-        wall0, sim0 = self.first_batch
-        return (self.sim.t - sim0) / ((self.last_batch_ns - wall0) * 1e-9)
 
     def _stability(self, truth) -> list[bytes]:
         """The stability message due with this batch (none or one)."""
@@ -347,7 +340,9 @@ class SimNode(Node):
         values = {
             "state": state, "sim_time_s": round(self.sim.t, 6), "samples_published": self.published,
             "real_time_factor": self.pacer.real_time_factor, "achieved_real_time_factor": round(achieved, 4),
-            "run_real_time_factor": round(self._run_factor(), 4),
+            # pauses included
+            "run_real_time_factor": round(self.run_meter.overall(self.last_batch_ns, self.sim.t)
+                                          if self.run_meter else math.nan, 4),
             "lateness_p99_ms": round(self.lateness.percentile_ms(99), 3),
             "lateness_max_ms": round(self.lateness.max_ms(), 3), "overruns": self.pacer.resyncs,
             "held_by_full_queues": self.outbox.refusals, "held_for_consumers": self.flow.holds,

@@ -2,6 +2,7 @@
 command watchdog, stamp alignment of interleaved streams, the recorder's bag-path check."""
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -82,6 +83,8 @@ def test_lateness_and_rate():
     meter = RateMeter(0, 0.0)
     assert meter.update(2000 * MS, 1.0) == pytest.approx(0.5)
     assert meter.update(2000 * MS, 1.5) == pytest.approx(0.5), "no wall time passed: keep the last value"
+    assert meter.overall(3000 * MS, 1.5) == pytest.approx(0.5), "since the first reading, not the last"
+    assert math.isnan(RateMeter(0, 0.0).overall(0, 1.0))
 
 
 def test_run_control_transitions():

@@ -122,13 +122,23 @@ class RateMeter:
     """Achieved real-time factor between two readings (simulated over wall seconds)."""
 
     def __init__(self, now_ns: int, sim_t: float):
-        self._last = (now_ns, sim_t)
+        self._first = self._last = (now_ns, sim_t)
         self.value = 0.0
+
+    @staticmethod
+    def _factor(reading: tuple[int, float], now_ns: int, sim_t: float) -> float | None:
+        wall0, sim0 = reading
+        return (sim_t - sim0) / ((now_ns - wall0) * 1e-9) if now_ns > wall0 else None
 
     def update(self, now_ns: int, sim_t: float) -> float:
         """The factor since the previous update (the previous value if no wall time passed)."""
-        wall0, sim0 = self._last
-        if now_ns > wall0:
-            self.value = (sim_t - sim0) / ((now_ns - wall0) * 1e-9)
+        factor = self._factor(self._last, now_ns, sim_t)
+        if factor is not None:
+            self.value = factor
         self._last = (now_ns, sim_t)
         return self.value
+
+    def overall(self, now_ns: int, sim_t: float) -> float:
+        """The factor since the first reading (nan if no wall time passed)."""
+        factor = self._factor(self._first, now_ns, sim_t)
+        return math.nan if factor is None else factor
