@@ -2,6 +2,8 @@
 and effects the test runs refute are not named."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -170,3 +172,25 @@ def test_a_second_effect_is_judged_against_the_first_polished_once_more(monkeypa
     # a polish that does not improve leaves the first fit as it was
     ref, judged = _second_stage(monkeypatch, polished_chi2=12.0)
     assert list(ref.values()) == ["a"] and [list(f.values()) for f in judged] == [["a"]]
+
+
+def _candidate(name: str, n_params: int, chi2_val: float, significant: bool = True):
+    r_val = np.full(100, math.sqrt(chi2_val / 100))
+    c = attribution.Candidate((name,), None, n_params, r_val, 0.0, 0.0, math.sqrt(chi2_val), 0.5, False, 0.5,
+                              np.zeros(0))
+    c.significant = significant
+    return c
+
+
+def test_of_candidates_the_data_cannot_tell_apart_the_one_with_fewest_parameters_is_named():
+    best, close, far, close_weak = (_candidate("three", 3, 100.0), _candidate("one", 1, 102.0),
+                                    _candidate("other", 1, 300.0), _candidate("noise", 1, 101.0, significant=False))
+    chosen, ambiguous = Diagnosis._simplest(best, [best, close, far, close_weak])
+    assert chosen is close and ambiguous == ["three"]
+    # a candidate the F test tells apart is no alternative, however simple
+    chosen, ambiguous = Diagnosis._simplest(best, [best, far])
+    assert chosen is best and ambiguous == []
+    # equal parameter counts: the lower validation gap stays named
+    twin = _candidate("twin", 3, 101.0)
+    chosen, ambiguous = Diagnosis._simplest(best, [best, twin])
+    assert chosen is best and ambiguous == ["twin"]

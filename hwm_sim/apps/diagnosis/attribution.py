@@ -13,7 +13,8 @@
    by at least ``MIN_GAIN`` beyond the baseline's, and the fit-run gain beats what the
    candidate gains on model form alone (:meth:`Diagnosis._model_form_gains`, :func:`model_form_bar`).  An effect whose
    fitted parameters sit at their null is never named.  Candidates whose validation fit cannot be told from the
-   best's (F test at ``AMBIGUITY_P``) are reported together as ambiguous.
+   best's (F test at ``AMBIGUITY_P``) are reported together as ambiguous, and the one of them
+   with the fewest parameters is named (:meth:`Diagnosis._simplest`).
 5. Forward selection: only while the chosen effect leaves a validation residual beyond noise
    plus tolerance, the ``SECOND_EFFECT_TRIES`` next candidates are tried on top of it and
    kept under the same tests against the one-effect model, on the validation runs.  That
@@ -432,10 +433,19 @@ class Diagnosis:
         self._judge(out)
         return out
 
-    def _ambiguous(self, best: Candidate, others: list[Candidate]) -> list[str]:
+    @staticmethod
+    def _simplest(best: Candidate, others: list[Candidate]) -> tuple[Candidate, list[str]]:
+        """The candidate named among ``best`` (the lowest validation gap) and the significant
+        ``others`` whose validation fit cannot be told from it, and the rest of that group,
+        reported as ambiguous.  The data cannot choose within the group, so the explanation
+        with the fewest parameters is named, ties going to the lower validation gap: a
+        many-parameter effect bends to mimic a one-parameter one more easily than the
+        reverse."""
         n = len(best.r_val)
-        return [s.name for s in others if s is not best and s.significant
-                and _f_pvalue(s.chi2_val, best.chi2_val, 1, n) > AMBIGUITY_P]
+        group = [best] + [s for s in others if s is not best and s.significant
+                          and _f_pvalue(s.chi2_val, best.chi2_val, 1, n) > AMBIGUITY_P]
+        chosen = min(group, key=lambda s: s.p_extra)
+        return chosen, [s.name for s in group if s is not chosen]
 
     def _targets(self) -> None:
         loaded, split = self.loaded, self.split
@@ -490,9 +500,8 @@ class Diagnosis:
         best_fit: Fit | None = None        # the first effect's fit, polished once more for a second
         significant = [s for s in ranked if s.significant]
         if significant:
-            best = significant[0]
+            best, ambiguous = self._simplest(significant[0], ranked)
             selected = [best.name]
-            ambiguous = self._ambiguous(best, ranked)
             tries = [s.name for s in ranked if s is not best and s.name not in ambiguous
                      and math.isfinite(s.val_gap)][:SECOND_EFFECT_TRIES]
             self.log(f"validation gap left by {best.name}: {best.val_gap:.3g}, statistic "
@@ -501,8 +510,8 @@ class Diagnosis:
                 best_fit, second = self._second(best, tries)
                 chosen = [s for s in sorted(second, key=lambda s: s.val_gap) if s.significant]
                 if chosen:
-                    selected.append(chosen[0].name)
-                    second_ambiguous = self._ambiguous(chosen[0], second)
+                    added, second_ambiguous = self._simplest(chosen[0], second)
+                    selected.append(added.name)
         fits = {s.effects: s.fit for s in [*scored, *second]}
         if best_fit is not None:
             fits[(selected[0],)] = best_fit
