@@ -173,6 +173,17 @@ def per_channel(target: Target, r: np.ndarray) -> dict[str, float]:
     return {ch: gap(np.array(v)) for ch, v in out.items()}
 
 
+def _why_none(rejected: list[str], test_gain: float, indistinct: list[str]) -> str:
+    """Why a verdict names no effect, in the words of the report."""
+    if rejected:
+        return (f"{' + '.join(rejected)} won on the validation runs but shrink the test-run gap beyond "
+                f"recalibration by {100 * test_gain:.0f} % (named from {100 * MIN_GAIN:.0f} %), so no effect is named")
+    if indistinct:
+        return (f"{' + '.join(indistinct)} won the selection, but every parameter interval of {indistinct[0]} "
+                f"(+- {INTERVAL_SE:g} standard errors) holds its null, so no effect is named")
+    return "no candidate effect is significant"
+
+
 @dataclass
 class Candidate:
     """One variant (recalibration + ``effects``) fitted on the fit runs, scored on validation."""
@@ -571,12 +582,7 @@ class Diagnosis:
         stat_recal, stat_after = statistic(t_test, recal_test), statistic(t_test, final_test)
         residual = localise(t_test, final_test)
         where = ", ".join(f"{e['name']} ({100 * e['share']:.0f} %)" for e in residual if e["by"] == "channel")
-        why_none = (f"{' + '.join(rejected)} won on the validation runs but shrink the test-run gap beyond "
-                    f"recalibration by {100 * gain:.0f} % (named from {100 * MIN_GAIN:.0f} %), so no effect is "
-                    "named" if rejected else
-                    f"{' + '.join(indistinct)} won the selection, but every parameter interval of "
-                    f"{indistinct[0]} (+- {INTERVAL_SE:g} standard errors) holds its null, so no effect is named"
-                    if indistinct else "no candidate effect is significant")
+        why_none = _why_none(rejected, gain, indistinct)
         if not selected:
             if stat_recal <= threshold:
                 status, reason = "no_gap", (f"{why_none}; the recalibrated nominal model is within noise and the "
