@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import subprocess
 import sys
@@ -77,7 +78,9 @@ def main() -> None:
         times: dict[str, list[float]] = {name: [] for name, _ in trees}
         for k in range(args.repeat):
             runs = []
-            for name, tree in trees:
+            # the diagnosis that runs first in a pair is slower (1.05 one way round, 0.89 the
+            # other, for two trees with the same simulations), so the order alternates
+            for name, tree in trees if k % 2 == 0 else trees[::-1]:
                 proc = start(tree, case / "data", Path(tmp) / f"report_{name.replace(' ', '_')}_{k}", args.jobs)
                 if not args.concurrent:
                     proc = finished(proc)
@@ -85,7 +88,9 @@ def main() -> None:
             for name, tree, proc in runs:
                 r = proc if isinstance(proc, dict) else finished(proc)
                 times[name].append(r["seconds"])
-                print(f"{name} ({tree}): {r['seconds']:.1f} s wall, {r['cpu_seconds']:.1f} CPU s (all threads), "
+                first = ", first" if not args.concurrent and len(runs) > 1 and proc is runs[0][2] else ""
+                print(f"{name} ({tree}{first}): "
+                      f"{r['seconds']:.1f} s wall, {r['cpu_seconds']:.1f} CPU s (all threads), "
                       f"{r['simulations']} simulations; found "
                       f"{r['effects'] or 'none'} ({r['status'] or 'no status'}), test gap {r['before']:.3g} -> "
                       f"{r['after']:.3g}", flush=True)
@@ -93,7 +98,9 @@ def main() -> None:
           f"{os.getloadavg()[0]:.1f} at the end (shared with other work)")
     if args.baseline:
         ratio = [a / b for a, b in zip(times["this tree"], times["baseline"])]
-        print("ratio this tree / baseline, measured side by side: " + ", ".join(f"{x:.2f}" for x in ratio))
+        print("ratio this tree / baseline, measured side by side: " + ", ".join(f"{x:.2f}" for x in ratio)
+              + (f"; geometric mean over both orders {math.prod(ratio) ** (1 / len(ratio)):.2f}"
+                 if len(ratio) > 1 else " (this tree first; --repeat 2 runs both orders)"))
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ import pytest
 from hwm_sim.apps.diagnosis import diagnose
 from hwm_sim.apps.diagnosis.benchmark import OPERATING_POINTS, make_case
 from hwm_sim.apps.diagnosis.effects import build_variant, load_effects
+from hwm_sim.apps.diagnosis.report import report_md
 from hwm_sim.cli import main
 from hwm_sim.core.config import load_config
 from hwm_sim.core.model import build_model
@@ -134,3 +135,16 @@ def test_candidate_fits_run_on_a_dask_cluster(tmp_path):
         rep = diagnose(case / "data", case / "report", effects=["damper_drift", "door_gasket"],
                        scheduler=cluster.scheduler_address, plots=False, log=lambda m: None)
     assert rep["verdict"]["effects"] == ["damper_drift"]
+
+
+def test_report_md_says_which_of_ambiguous_effects_is_named(with_effect):
+    _, _, case = with_effect
+    rep = json.loads((case / "report" / "report.json").read_text())
+    assert rep["verdict"]["effects"]
+    rep["verdict"]["ambiguous_with"] = ["mass_error"]
+    line = next(s for s in report_md(rep, []).splitlines() if s.startswith("**Effects named"))
+    assert "cannot be told apart on this data from: mass_error" in line
+    assert "the one with the fewest parameters is named" in line
+    rep["verdict"]["ambiguous_with"] = []
+    line = next(s for s in report_md(rep, []).splitlines() if s.startswith("**Effects named"))
+    assert "fewest parameters" not in line

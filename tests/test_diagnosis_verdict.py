@@ -183,14 +183,17 @@ def _candidate(name: str, n_params: int, chi2_val: float, significant: bool = Tr
 
 
 def test_of_candidates_the_data_cannot_tell_apart_the_one_with_fewest_parameters_is_named():
+    d, said = _diagnosis({}), []
+    d.log = said.append
     best, close, far, close_weak = (_candidate("three", 3, 100.0), _candidate("one", 1, 102.0),
                                     _candidate("other", 1, 300.0), _candidate("noise", 1, 101.0, significant=False))
-    chosen, ambiguous = Diagnosis._simplest(best, [best, close, far, close_weak])
+    chosen, ambiguous = d._simplest(best, [best, close, far, close_weak])
     assert chosen is close and ambiguous == ["three"]
+    assert said == ["one is named: the validation runs cannot tell it from three, and it has fewer parameters"]
     # a candidate the F test tells apart is no alternative, however simple
-    chosen, ambiguous = Diagnosis._simplest(best, [best, far])
+    chosen, ambiguous = d._simplest(best, [best, far])
     assert chosen is best and ambiguous == []
     # equal parameter counts: the lower validation gap stays named
     twin = _candidate("twin", 3, 101.0)
-    chosen, ambiguous = Diagnosis._simplest(best, [best, twin])
-    assert chosen is best and ambiguous == ["twin"]
+    chosen, ambiguous = d._simplest(best, [best, twin])
+    assert chosen is best and ambiguous == ["twin"] and len(said) == 1

@@ -444,8 +444,7 @@ class Diagnosis:
         self._judge(out)
         return out
 
-    @staticmethod
-    def _simplest(best: Candidate, others: list[Candidate]) -> tuple[Candidate, list[str]]:
+    def _simplest(self, best: Candidate, others: list[Candidate]) -> tuple[Candidate, list[str]]:
         """The candidate named among ``best`` (the lowest validation gap) and the significant
         ``others`` whose validation fit cannot be told from it, and the rest of that group,
         reported as ambiguous.  The data cannot choose within the group, so the explanation
@@ -456,6 +455,9 @@ class Diagnosis:
         group = [best] + [s for s in others if s is not best and s.significant
                           and _f_pvalue(s.chi2_val, best.chi2_val, 1, n) > AMBIGUITY_P]
         chosen = min(group, key=lambda s: s.p_extra)
+        if chosen is not best:
+            self.log(f"{chosen.name} is named: the validation runs cannot tell it from {best.name}, "
+                     "and it has fewer parameters")
         return chosen, [s.name for s in group if s is not chosen]
 
     def _targets(self) -> None:

@@ -190,7 +190,9 @@ def report_md(rep: dict, plots: list[str]) -> str:
                      (f" (cannot be told apart on this data from: {', '.join(v['ambiguous_with'])})"
                       if v["ambiguous_with"] else "") +
                      (f" (the second cannot be told apart from: {', '.join(v['second_ambiguous_with'])})"
-                      if v["second_ambiguous_with"] else "") + ".")
+                      if v["second_ambiguous_with"] else "") +
+                     ("; of effects the data cannot tell apart, the one with the fewest parameters is named"
+                      if v["ambiguous_with"] or v["second_ambiguous_with"] else "") + ".")
         for e, p in v["params"].items():
             lines.append(f"- `{e}`: " + ", ".join(
                 f"{k} = {_fmt(x)} +- {_fmt(v['param_stderr'][e][k])}" for k, x in p.items()))
