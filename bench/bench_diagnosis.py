@@ -85,10 +85,10 @@ def main() -> None:
                 if not args.concurrent:
                     proc = finished(proc)
                 runs.append((name, tree, proc))
-            for name, tree, proc in runs:
+            for i, (name, tree, proc) in enumerate(runs):
                 r = proc if isinstance(proc, dict) else finished(proc)
                 times[name].append(r["seconds"])
-                first = ", first" if not args.concurrent and len(runs) > 1 and proc is runs[0][2] else ""
+                first = ", first" if i == 0 and len(runs) > 1 and not args.concurrent else ""
                 print(f"{name} ({tree}{first}): "
                       f"{r['seconds']:.1f} s wall, {r['cpu_seconds']:.1f} CPU s (all threads), "
                       f"{r['simulations']} simulations; found "
