@@ -157,6 +157,11 @@ def cmd_gap_benchmark(args) -> int:
             "median_test_shrink", "wrong_explained_rate", "parameter_coverage")
     for tier, b in bench.items():
         print(json.dumps({"tier": tier, **{k: b[k] for k in keys}}))
+        if b["top1_by_effect_to_model_form"]:
+            print(f"{tier}: top-1 by hidden effect size / unexpressed model-form size: " + "; ".join(
+                f"{x['ratio_from']:g}-{x['ratio_to']:g}: "
+                + (f"{100 * x['top1']:.0f} % of {x['cases']}" if x["cases"] else "no case")
+                for x in b["top1_by_effect_to_model_form"]))
         print(f"wrote {out}/{tier}/benchmark.json")
     return 0
 

@@ -148,3 +148,17 @@ def test_report_md_says_which_of_ambiguous_effects_is_named(with_effect):
     rep["verdict"]["ambiguous_with"] = []
     line = next(s for s in report_md(rep, []).splitlines() if s.startswith("**Effects named"))
     assert "fewest parameters" not in line
+
+
+def test_report_md_gives_the_parameters_of_an_effect_not_named_for_its_intervals(with_effect):
+    _, _, case = with_effect
+    rep = json.loads((case / "report" / "report.json").read_text())
+    assert rep["verdict"]["indistinct_params"] == {}
+    rep["verdict"]["indistinct_from_null"] = ["damper_drift"]
+    rep["verdict"]["indistinct_params"] = {"damper_drift": {
+        "params": {"viscous_shift_N_s_m": 32.6}, "stderr": {"viscous_shift_N_s_m": 17.4},
+        "interval": {"viscous_shift_N_s_m": [-2.2, 67.4]},
+        "parts": {"viscous_shift_N_s_m": {"fit": 7.8, "runs": 5.0, "model_form": 15.6}}}}
+    lines = report_md(rep, []).splitlines()
+    assert ("- `damper_drift` (not named): viscous_shift_N_s_m = 32.6 +- 17.4 (of which model form 15.6), "
+            "interval [-2.2, 67.4]") in lines

@@ -10,12 +10,15 @@ import json
 import numpy as np
 import pytest
 
+from hwm_sim.apps.diagnosis import benchmark
 from hwm_sim.apps.diagnosis.benchmark import (
+    _SENSOR_CALIBRATION_SIZES,
     NUISANCE_SIZES,
     CaseResult,
     ResumeError,
     _finished_cases,
     draw_params,
+    make_case,
     plan,
     run_benchmark,
     score,
@@ -68,14 +71,14 @@ def test_model_form_at_zero_size_is_the_nominal_model_and_otherwise_moves_every_
 
 
 def _result(case, effects, found, shrink=0.9, error=None, status="explained", left_out=(), params=None,
-            interval=None, indistinct=()):
+            interval=None, indistinct=(), sizes=(None, None)):
     return CaseResult(case=case, tier="clean", effects=effects, params=params or {}, nuisance={}, noise_factor=1.0,
                       highpass_hz=None, footprint=["x"], left_out=list(left_out), found=found, status=status,
                       ambiguous_with=[], second_ambiguous_with=[], found_params={}, found_interval=interval or {},
                       at_bound=[], shrink=shrink, heldout_gap_before=10.0, heldout_gap_after=10.0 * (1 - shrink),
                       heldout_gap_recalibrated_only=5.0, tolerance_gap_after=1.0, tolerance_threshold=1.5,
                       top_localization="x", seconds_generate=1.0, seconds_diagnose=2.0, error=error,
-                      indistinct=list(indistinct))
+                      indistinct=list(indistinct), effect_size_nf=sizes[0], model_form_size_nf=sizes[1])
 
 
 def test_scores_count_hits_false_claims_spurious_seconds_and_failures():
@@ -98,6 +101,34 @@ def test_scores_count_hits_false_claims_spurious_seconds_and_failures():
     assert s["parameter_coverage"] == pytest.approx(1 / 5)       # only case 2 has an interval
     assert s["statuses"]["explained"] == 5
     assert s["indistinct_from_null"] == {"hidden": 0, "not_hidden": 1}
+
+
+def test_top1_is_also_given_per_band_of_effect_size_over_model_form_size():
+    results = [_result(0, ["door_gasket"], ["door_gasket"], sizes=(10.0, 100.0)),     # 0.1
+               _result(1, ["door_gasket"], [], status="no_gap", sizes=(20.0, 100.0)),  # 0.2
+               _result(2, ["mass_error"], ["mass_error"], sizes=(80.0, 100.0)),     # 0.8
+               _result(3, ["mass_error"], ["door_gasket"], sizes=(300.0, 100.0)),   # 3
+               _result(4, ["mass_error"], ["mass_error"], sizes=(300.0, 100.0)),
+               _result(5, [], [], status="no_gap", sizes=(None, 100.0))]
+    bands = score(results, IDS)["top1_by_effect_to_model_form"]
+    assert [(b["ratio_from"], b["cases"], b["top1"]) for b in bands] == [
+        (0.0, 2, 0.5), (0.25, 0, None), (0.5, 1, 1.0), (1.0, 2, 0.5)]
+    # no model form (the clean tier) or results that did not measure it: no bands
+    assert score([_result(0, ["mass_error"], ["mass_error"], sizes=(5.0, 0.0))], IDS)[
+        "top1_by_effect_to_model_form"] is None
+    assert score([_result(0, ["mass_error"], ["mass_error"])], IDS)["top1_by_effect_to_model_form"] is None
+
+
+def test_case_sizes_count_only_the_model_form_no_parameter_expresses(tmp_path, monkeypatch):
+    label = make_case(tmp_path / "a", 3, 11, ["door_gasket"], model_form=True)
+    assert label["effect_size_nf"] > 1.0 and label["model_form_size_nf"] > 1.0
+    clean = make_case(tmp_path / "b", 3, 11, [], model_form=False)
+    assert clean["effect_size_nf"] is None and clean["model_form_size_nf"] == 0.0
+    # a truth whose model form is only what the recalibration fits (sensor orientation) at the
+    # nominal step differs from the expressible truth by nothing
+    monkeypatch.setattr(benchmark, "NUISANCE_SIZES", _SENSOR_CALIBRATION_SIZES)
+    monkeypatch.setattr(benchmark, "NUISANCE_STEP_FACTOR", 1.0)
+    assert make_case(tmp_path / "c", 3, 11, [], model_form=True)["model_form_size_nf"] == 0.0
 
 
 def test_leaving_the_hidden_effect_out_makes_any_explained_wrong():
@@ -139,6 +170,20 @@ def test_an_interrupted_run_is_scored_without_running_more(tmp_path, capsys):
     assert "--score-only" in capsys.readouterr().err
 
 
+def test_the_command_prints_top1_per_size_band(tmp_path, capsys):
+    from hwm_sim.cli import main
+
+    hidden = plan(4, 5, IDS, "nuisance")
+    (tmp_path / "nuisance").mkdir()
+    _write(tmp_path / "nuisance" / "results.jsonl",
+           [_row(5, _result(i, h, h, sizes=(30.0 if h else None, 100.0))) for i, h in enumerate(hidden)])
+    assert main(["gap-benchmark", "--tier", "nuisance", "--cases", "4", "--seed", "5", "--out", str(tmp_path),
+                 "--score-only"]) == 0
+    singles = sum(len(h) == 1 for h in hidden)
+    assert (f"nuisance: top-1 by hidden effect size / unexpressed model-form size: 0-0.25: no case; "
+            f"0.25-0.5: 100 % of {singles}; 0.5-1: no case; 1-inf: no case") in capsys.readouterr().out
+
+
 def test_a_torn_last_line_is_dropped_and_a_foreign_file_refused(tmp_path):
     hidden = plan(3, 5, IDS)
     path = tmp_path / "results.jsonl"
@@ -165,14 +210,13 @@ def test_reports_name_the_final_folder_not_the_staging_one(tmp_path, monkeypatch
     """`hwm gap-benchmark` works in a staging folder renamed at the end: what it records (the data
     set each diagnosis names in report.json, the command) must be the folder the user gave."""
     import hwm_sim.apps.diagnosis as diagnosis
-    import hwm_sim.apps.diagnosis.benchmark as benchmark
     staging, final = tmp_path / ".out.x1.partial" / "out", tmp_path / "out"
     seen = []
 
     def make_case(case_dir, number, seed, hidden, config=None, model_form=False):
         (case_dir / "data").mkdir(parents=True)
         return {"effects": hidden, "params": {}, "nuisance": {}, "noise_factor": 1.0, "highpass_hz": None,
-                "footprint": []}
+                "footprint": [], "effect_size_nf": None, "model_form_size_nf": 0.0}
 
     def diagnose(dataset, out, **kwargs):
         seen.append(kwargs["shown_dataset"])

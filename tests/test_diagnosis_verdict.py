@@ -111,23 +111,27 @@ def _named(monkeypatch, values: dict):
 def test_an_effect_whose_every_parameter_interval_holds_its_null_is_not_named(monkeypatch):
     named = _named(monkeypatch, {"a": [(0.3, 0.1), (0.01, 0.1)], "b": [(0.15, 0.1), (-0.1, 0.1)]})
     # one parameter clear of its null is enough to name it
-    _, final, kept, params, indistinct = named(["a"])
-    assert kept == ["a"] and indistinct == [] and final.parts == ["a"] and len(params) == 2
-    # b's intervals (+- 2 s.e.) both hold 0: the calibrated model is the recalibrated one
-    _, final, kept, params, indistinct = named(["b"])
-    assert kept == [] and indistinct == ["b"] and final.parts == ["recal"] and params == []
+    _, final, kept, params, refused = named(["a"])
+    assert kept == ["a"] and refused == [] and final.parts == ["a"] and len(params) == 2
+    # b's intervals (+- 2 s.e.) both hold 0: the calibrated model is the recalibrated one, and
+    # b's parameters go to the report as refused
+    _, final, kept, params, refused = named(["b"])
+    assert kept == [] and final.parts == ["recal"] and params == []
+    assert [(q.effect, q.value) for q in refused] == [("b", 0.15), ("b", -0.1)]
     # a second effect that cannot be told from no effect leaves the first alone, refitted
-    _, final, kept, params, indistinct = named(["a", "b"])
-    assert kept == ["a"] and indistinct == ["b"] and final.parts == ["a"] and {q.effect for q in params} == {"a"}
+    _, final, kept, params, refused = named(["a", "b"])
+    assert kept == ["a"] and {q.effect for q in refused} == {"b"} and final.parts == ["a"]
+    assert {q.effect for q in params} == {"a"}
     # the second effect was judged on top of the first: without it, neither is named
-    _, final, kept, params, indistinct = named(["b", "a"])
-    assert kept == [] and indistinct == ["b"] and final.parts == ["recal"] and params == []
+    _, final, kept, params, refused = named(["b", "a"])
+    assert kept == [] and {q.effect for q in refused} == {"b"} and final.parts == ["recal"] and params == []
 
 
 def test_a_verdict_says_which_effect_could_not_be_told_from_no_effect(by_label):
     d = by_label({"nominal": np.full(20, 10.0), "recal": np.full(20, 1.5)})
-    v = d._result(Split([], [], []), _fit("recal"), _fit("recal"), [], [], [], [], [], [], ["b"], 0.0).verdict
-    assert v.status == "no_gap" and v.effects == [] and v.indistinct == ["b"]
+    refused = [NamedParam("b", "b_0", 0.15, 0.1, 0.0, 0.0, -1.0, 1.0, 0.0)]
+    v = d._result(Split([], [], []), _fit("recal"), _fit("recal"), [], [], [], [], [], [], refused, 0.0).verdict
+    assert v.status == "no_gap" and v.effects == [] and v.indistinct == ["b"] and v.indistinct_params == refused
     assert "b won the selection" in v.reason and "holds its null" in v.reason
 
 

@@ -284,6 +284,7 @@ class Verdict:
     not_confirmed: list[str]          # selected on the validation runs, refuted by the test runs
     selection_test_gain: float        # 1 - tolerance gap with the selected effects / recalibrated only
     indistinct: list[str]             # selected, but every parameter's interval holds its null: not named
+    indistinct_params: list[NamedParam]  # their parameters, for the report
 
 
 @dataclass
@@ -528,19 +529,19 @@ class Diagnosis:
         fits = {s.effects: s.fit for s in [*scored, *second]}
         if best_fit is not None:
             fits[(selected[0],)] = best_fit
-        recal_final, final_fit, kept, params, indistinct = self._named(recal_fit, fits, selected)
+        recal_final, final_fit, kept, params, refused = self._named(recal_fit, fits, selected)
         if kept != selected:
             selected, second_ambiguous = kept, []
             ambiguous = ambiguous if kept else []
         return self._result(split, recal_final, final_fit, ranked, second, selected, ambiguous, second_ambiguous,
-                            params, indistinct, t_start)
+                            params, refused, t_start)
 
     def _named(self, recal_fit: Fit, fits: dict, selected: list[str]
-               ) -> tuple[Fit, Fit, list[str], list[NamedParam], list[str]]:
+               ) -> tuple[Fit, Fit, list[str], list[NamedParam], list[NamedParam]]:
         """The baseline and the ``selected`` model (``fits`` by effects) refitted on every training
-        run, the effects that stay named, their parameters, and those that do not: an effect
-        whose every parameter interval holds its null cannot be told from no effect.  A second
-        effect was judged on top of the first, so it goes with it."""
+        run, the effects that stay named, their parameters, and the parameters of those that do
+        not: an effect whose every parameter interval holds its null cannot be told from no
+        effect.  A second effect was judged on top of the first, so it goes with it."""
         recal_final, *chosen = self._on_train([recal_fit] + ([fits[tuple(selected)]] if selected else []))
         final_fit = chosen[0] if chosen else recal_final
         params = self._named_params(final_fit, selected)
@@ -551,7 +552,8 @@ class Diagnosis:
         self.log(f"{' + '.join(indistinct)}: every parameter's interval holds its null, so "
                  f"{'only ' + kept[0] + ' is' if kept else 'no effect is'} named")
         final_fit = self._on_train([fits[tuple(kept)]])[0] if kept else recal_final
-        return recal_final, final_fit, kept, self._named_params(final_fit, kept), indistinct
+        refused = [q for q in params if q.effect in indistinct]
+        return recal_final, final_fit, kept, self._named_params(final_fit, kept), refused
 
     def _on_train(self, fits: list[Fit]) -> list[Fit]:
         """``fits`` refitted on every training run, each from where the fit runs left it."""
@@ -561,7 +563,7 @@ class Diagnosis:
         return self.mapper(lambda spec: self._fit(self.t_train, spec, polish=True), specs)
 
     def _result(self, split, recal_fit, final_fit, ranked, second, selected, ambiguous, second_ambiguous,
-                params, indistinct, t_start) -> Result:
+                params, refused, t_start) -> Result:
         t_test = self.t_test
         nominal_test, recal_test, final_test = (evaluate(self.replayer, t_test, parts, self.workers)
                                                 for parts in ([], recal_fit.parts, final_fit.parts))
@@ -584,6 +586,7 @@ class Diagnosis:
         stat_recal, stat_after = statistic(t_test, recal_test), statistic(t_test, final_test)
         residual = localise(t_test, final_test)
         where = ", ".join(f"{e['name']} ({100 * e['share']:.0f} %)" for e in residual if e["by"] == "channel")
+        indistinct = list(dict.fromkeys(q.effect for q in refused))
         why_none = _why_none(rejected, gain, indistinct)
         if not selected:
             if stat_recal <= threshold:
@@ -605,7 +608,7 @@ class Diagnosis:
                 f"does not explain the rest")
         verdict = Verdict(status, reason, selected, ambiguous, second_ambiguous, params, before, recal_gap, after,
                           tol_recal, tol_after, stat_recal, stat_after, threshold, residual, rejected, gain,
-                          indistinct)
+                          indistinct, refused)
         self.log(f"verdict: {status}: {reason}")
         return Result(split, self.tolerance, self.t_map, nominal_map, final_map, t_test, self.t_test_all,
                       nominal_test, recal_test, final_test, nominal_all, final_all, recal_fit, final_fit,

@@ -100,11 +100,7 @@ def build_report(res, loaded, effects: dict, dataset: str, config: str, calibrat
     pc = {name: per_channel(t, t.in_noise_floors(r))
           for name, r in (("before", res.nominal_test), ("recalibrated_only", res.recal_test),
                           ("after", res.final_test))}
-    by_effect: dict[str, dict] = {}
-    for q in v.params:
-        d = by_effect.setdefault(q.effect, {"params": {}, "stderr": {}, "interval": {}, "parts": {}})
-        d["params"][q.name], d["stderr"][q.name], d["interval"][q.name] = q.value, q.stderr, list(q.interval)
-        d["parts"][q.name] = {"fit": q.stderr_fit, "runs": q.stderr_runs, "model_form": q.stderr_model_form}
+    by_effect, refused = _by_effect(v.params), _by_effect(v.indistinct_params)
     split = res.split
     before = v.gap_before
     return {
@@ -144,6 +140,7 @@ def build_report(res, loaded, effects: dict, dataset: str, config: str, calibrat
             "status": v.status, "reason": v.reason,
             "effects": v.effects, "ambiguous_with": v.ambiguous_with, "second_ambiguous_with": v.second_ambiguous_with,
             "not_confirmed": v.not_confirmed, "indistinct_from_null": v.indistinct,
+            "indistinct_params": refused,
             "selection_test_gain": v.selection_test_gain,
             "params": {e: d["params"] for e, d in by_effect.items()},
             "param_stderr": {e: d["stderr"] for e, d in by_effect.items()},
@@ -167,6 +164,16 @@ def build_report(res, loaded, effects: dict, dataset: str, config: str, calibrat
         "effects_library": [effects[k].describe() for k in sorted(effects)],
         "cost": {"seconds": res.seconds, "simulations": res.simulations},
     }
+
+
+def _by_effect(params) -> dict[str, dict]:
+    """Named parameters grouped by effect: values, standard errors and their parts, intervals."""
+    out: dict[str, dict] = {}
+    for q in params:
+        d = out.setdefault(q.effect, {"params": {}, "stderr": {}, "interval": {}, "parts": {}})
+        d["params"][q.name], d["stderr"][q.name], d["interval"][q.name] = q.value, q.stderr, list(q.interval)
+        d["parts"][q.name] = {"fit": q.stderr_fit, "runs": q.stderr_runs, "model_form": q.stderr_model_form}
+    return out
 
 
 def _fmt(v: float) -> str:
@@ -203,6 +210,11 @@ def report_md(rep: dict, plots: list[str]) -> str:
         lines.append(f"**Not named**: {', '.join(v['indistinct_from_null'])} won the selection on the training "
                      "runs, but every parameter interval of it holds the parameter's null: the data cannot tell "
                      "it from no effect.")
+        for e, d in v["indistinct_params"].items():
+            lines.append(f"- `{e}` (not named): " + ", ".join(
+                f"{k} = {_fmt(x)} +- {_fmt(d['stderr'][k])} (of which model form {_fmt(d['parts'][k]['model_form'])}"
+                f"), interval [{_fmt(d['interval'][k][0])}, {_fmt(d['interval'][k][1])}]"
+                for k, x in d["params"].items()))
     if v["not_confirmed"]:
         lines.append(f"**No effect named**: {', '.join(v['not_confirmed'])} won on the validation runs but the "
                      "test runs do not confirm it (see the reason above).")
