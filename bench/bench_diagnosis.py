@@ -19,13 +19,12 @@ import tempfile
 import time
 from pathlib import Path
 
-from hwm_sim.apps.diagnosis.benchmark import RAMP_S, make_case
+from hwm_sim.apps.diagnosis.benchmark import DESIGNS, RAMP_S, make_case
 from hwm_sim.core.batch import default_workers
 
 # six operating points (rpm, unbalance kg, z m): three speeds, planar and off-plane unbalance
-POINTS = ((450.0, 0.62, 0.0), (450.0, 0.80, 0.1), (611.0, 0.62, 0.0), (611.0, 0.62, 0.1),
-          (765.0, 0.50, 0.0), (765.0, 0.50, -0.1))
-DURATION_S = 15.0
+POINTS = DESIGNS["6x15"].operating_points
+DURATION_S = RAMP_S + DESIGNS["6x15"].hold_s
 TREE = Path(__file__).resolve().parents[1]
 CHILD = """
 import json, sys, time

@@ -146,7 +146,8 @@ def cmd_gap_benchmark(args) -> int:
     def run(path: Path) -> dict:
         return run_benchmark(args.cases, args.seed, path, tiers, jobs=args.jobs or 1, config=args.config,
                              keep_data=args.keep_data, scheduler=args.scheduler,
-                             log=lambda msg: print(msg, flush=True), shown_out=out, score_only=args.score_only)
+                             log=lambda msg: print(msg, flush=True), shown_out=out, score_only=args.score_only,
+                             **({"design": args.design} if args.design else {}))
     if (args.resume or args.score_only) and any((out / t / "results.jsonl").exists() for t in tiers):
         bench = run(out)            # --resume appends to the run it continues, in place
     else:
@@ -267,6 +268,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--tier", help="comma-separated tiers: clean, nuisance, out_of_library (default: all three)")
     b.add_argument("--scheduler", metavar="ADDRESS", help="run the cases on a Dask distributed cluster")
     b.add_argument("--config")
+    b.add_argument("--design",
+                   help="runs of every data set: 4 of 8 s (default, the documented figures) or 6 of 15 s "
+                        "(shaped like issue 8's data sets; about 3x the time)")
     b.add_argument("--keep-data", action="store_true", help="keep every case's bags (about 12 MB each)")
     b.add_argument("--force", action="store_true", help="replace --out if it is a benchmark hwm wrote")
     b.add_argument("--resume", action="store_true",

@@ -13,6 +13,7 @@ import pytest
 from hwm_sim.apps.diagnosis import benchmark
 from hwm_sim.apps.diagnosis.benchmark import (
     _SENSOR_CALIBRATION_SIZES,
+    DESIGNS,
     NUISANCE_SIZES,
     CaseResult,
     ResumeError,
@@ -26,6 +27,7 @@ from hwm_sim.apps.diagnosis.benchmark import (
 from hwm_sim.apps.diagnosis.effects import build_variant, load_effects
 from hwm_sim.apps.diagnosis.modelform import ModelForm, Sizes
 from hwm_sim.apps.diagnosis.truth_effects import TRUTH_ONLY
+from hwm_sim.apps.errors import UsageError
 from hwm_sim.core.config import load_config
 from hwm_sim.core.model import build_model
 
@@ -211,9 +213,10 @@ def test_reports_name_the_final_folder_not_the_staging_one(tmp_path, monkeypatch
     set each diagnosis names in report.json, the command) must be the folder the user gave."""
     import hwm_sim.apps.diagnosis as diagnosis
     staging, final = tmp_path / ".out.x1.partial" / "out", tmp_path / "out"
-    seen = []
+    seen, designs = [], []
 
-    def make_case(case_dir, number, seed, hidden, config=None, model_form=False):
+    def make_case(case_dir, number, seed, hidden, config=None, model_form=False, **design):
+        designs.append(design)
         (case_dir / "data").mkdir(parents=True)
         return {"effects": hidden, "params": {}, "nuisance": {}, "noise_factor": 1.0, "highpass_hz": None,
                 "footprint": [], "effect_size_nf": None, "model_form_size_nf": 0.0}
@@ -224,10 +227,13 @@ def test_reports_name_the_final_folder_not_the_staging_one(tmp_path, monkeypatch
     monkeypatch.setattr(benchmark, "make_case", make_case)
     monkeypatch.setattr(diagnosis, "diagnose", diagnose)
     monkeypatch.setattr(benchmark, "_mapper", lambda jobs, scheduler: (contextlib.nullcontext(), map))  # in here
-    run_benchmark(1, 5, staging, ["clean"], log=lambda m: None, shown_out=final)
+    run_benchmark(1, 5, staging, ["clean"], log=lambda m: None, shown_out=final, design="6x15")
     assert seen == [str(final / "clean" / "cases" / "000" / "data")]
     for name in ("results.jsonl", "benchmark.json"):
         assert ".partial" not in (staging / "clean" / name).read_text()
+    # the design's runs reach the generator; the command line recorded says the design
+    assert designs == [{"operating_points": DESIGNS["6x15"].operating_points, "hold_s": 12.0}]
+    assert "--design 6x15" in json.loads((staging / "clean" / "benchmark.json").read_text())["command"]
 
 
 def test_an_interrupted_run_starts_no_more_cases():
@@ -259,3 +265,21 @@ def test_a_dead_worker_stops_the_tier_with_a_clear_error_and_keeps_the_finished_
                                                r"run the same command with --resume"):
         run_benchmark(2, 5, tmp_path / "b", ["clean"], log=lambda m: None)
     assert (tmp_path / "b" / "clean" / "results.jsonl").exists()
+
+
+def test_a_design_is_recorded_and_a_run_of_another_design_is_not_resumed(tmp_path):
+    from hwm_sim.cli import main
+
+    hidden = plan(2, 5, IDS)
+    (tmp_path / "clean").mkdir()
+    _write(tmp_path / "clean" / "results.jsonl", [_row(5, _result(i, h, h)) for i, h in enumerate(hidden)])
+    # rows without a design are the default design's
+    assert _finished_cases(tmp_path / "clean" / "results.jsonl", 5, hidden, IDS, "4x8").keys() == {0, 1}
+    with pytest.raises(ResumeError, match="--design"):
+        _finished_cases(tmp_path / "clean" / "results.jsonl", 5, hidden, IDS, "6x15")
+    with pytest.raises(UsageError, match="designs are 4x8, 6x15"):
+        run_benchmark(2, 5, tmp_path, ["clean"], design="5x5", score_only=True)
+    assert main(["gap-benchmark", "--tier", "clean", "--cases", "2", "--seed", "5", "--out", str(tmp_path),
+                 "--score-only"]) == 0
+    design = json.loads((tmp_path / "clean" / "benchmark.json").read_text())["design"]
+    assert design["name"] == "4x8" and len(design["operating_points_rpm_kg_z"]) == 4 and design["hold_s"] == 5.0

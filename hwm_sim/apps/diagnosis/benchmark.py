@@ -34,6 +34,22 @@ from hwm_sim.apps.errors import AppError, UsageError
 # two off-plane unbalances (tilts), speeds below, at and above the thesis's 611 rpm
 OPERATING_POINTS = ((450.0, 0.62, 0.0), (611.0, 0.62, 0.1), (611.0, 0.80, 0.0), (765.0, 0.50, -0.1))
 RAMP_S, HOLD_S = 3.0, 5.0
+
+
+@dataclass(frozen=True)
+class Design:
+    """The runs of every generated data set: operating points (rpm, unbalance kg, unbalance z m),
+    each a ramp of RAMP_S and a hold of ``hold_s``."""
+    operating_points: tuple[tuple[float, float, float], ...]
+    hold_s: float
+
+
+# "4x8" is the benchmark's own (every figure in docs/gap-benchmark.md); "6x15" is shaped like the
+# data sets of issue 8 and bench/bench_diagnosis.py: three speeds, planar and off-plane unbalance
+DESIGNS = {"4x8": Design(OPERATING_POINTS, HOLD_S),
+           "6x15": Design(((450.0, 0.62, 0.0), (450.0, 0.80, 0.1), (611.0, 0.62, 0.0), (611.0, 0.62, 0.1),
+                           (765.0, 0.50, 0.0), (765.0, 0.50, -0.1)), 12.0)}
+DEFAULT_DESIGN = "4x8"
 NUISANCE = {"mass_scale": 0.02, "stiffness_scale": 0.03, "friction_scale": 0.05,
             **{f"accel_{n}_gain": 0.05 for n in "1234"}}
 NOISE_FACTOR = (1.0, 2.0)
@@ -198,6 +214,7 @@ class CaseJob:
     keep_data: bool
     plots: bool
     candidates: list[str] | None       # None = the whole library
+    design: str = DEFAULT_DESIGN
 
 
 @dataclass
@@ -246,7 +263,9 @@ def run_case(job: CaseJob) -> CaseResult:
     if case_dir.exists():
         shutil.rmtree(case_dir)
     t0 = time.perf_counter()
-    label = make_case(case_dir, job.number, job.seed, job.hidden, job.config, model_form=job.tier != "clean")
+    design = DESIGNS[job.design]
+    label = make_case(case_dir, job.number, job.seed, job.hidden, job.config, model_form=job.tier != "clean",
+                      operating_points=design.operating_points, hold_s=design.hold_s)
     t_gen = time.perf_counter() - t0
     error, v, top = None, {}, None
     # the diagnosis sees the data folder and nothing else
@@ -370,7 +389,8 @@ class WorkerLostError(AppError):
     """A case's worker process died (killed, out of memory) and took the pool with it."""
 
 
-def _finished_cases(path: Path, seed: int, hidden: list[list[str]], ids: list[str]) -> dict[int, CaseResult]:
+def _finished_cases(path: Path, seed: int, hidden: list[list[str]], ids: list[str],
+                    design: str = DEFAULT_DESIGN) -> dict[int, CaseResult]:
     """Cases of an earlier, interrupted run of this same benchmark; anything else there stops it."""
     if not path.exists():
         return {}
@@ -379,8 +399,9 @@ def _finished_cases(path: Path, seed: int, hidden: list[list[str]], ids: list[st
     for n, line in enumerate(lines, 1):
         try:
             r = json.loads(line)
-            run_seed, library = r.pop("seed"), r.pop("library")
-            same = run_seed == seed and library == ids
+            # results written before designs existed are of the default one
+            run_seed, library, run_design = r.pop("seed"), r.pop("library"), r.pop("design", DEFAULT_DESIGN)
+            same = run_seed == seed and library == ids and run_design == design
             result = CaseResult(**r)
         except (json.JSONDecodeError, KeyError, TypeError) as exc:
             if n == len(lines):
@@ -389,8 +410,8 @@ def _finished_cases(path: Path, seed: int, hidden: list[list[str]], ids: list[st
                 break
             raise ResumeError(f"{path}:{n}: not a benchmark result ({exc}); use another --out") from exc
         if not same or result.case >= len(hidden) or result.effects != hidden[result.case]:
-            raise ResumeError(f"{path}:{n}: case {result.case} is from another benchmark (seed, --cases or effects "
-                             f"library differ); use another --out")
+            raise ResumeError(f"{path}:{n}: case {result.case} is from another benchmark (seed, --cases, --design "
+                             f"or effects library differ); use another --out")
         done[result.case] = result
     return done
 
@@ -416,10 +437,11 @@ def _mapper(jobs: int, scheduler: str | None):
 
 def run_tier(tier: str, cases: int, seed: int, out: Path, jobs: int = 1, config=None, keep_data: bool = False,
              plots_for: int = 2, scheduler: str | None = None, log=print, shown_out: Path | None = None,
-             score_only: bool = False) -> dict:
+             score_only: bool = False, design: str = DEFAULT_DESIGN) -> dict:
     """One tier of the benchmark into ``out`` (results.jsonl, benchmark.json); ``shown_out``: the
     folder the user named, for the command line recorded in benchmark.json (``out`` may be the
-    folder it is staged in).  ``score_only``: score the cases already finished there, run none."""
+    folder it is staged in).  ``score_only``: score the cases already finished there, run none.
+    ``design``: a key of :data:`DESIGNS`."""
     from hwm_sim.apps.diagnosis.effects import load_effects
 
     out.mkdir(parents=True, exist_ok=True)
@@ -428,11 +450,12 @@ def run_tier(tier: str, cases: int, seed: int, out: Path, jobs: int = 1, config=
     # every finished case is appended here at once, so an interrupted run keeps what it did and
     # a rerun with the same --cases/--seed/--out picks up where it stopped
     done_file = out / "results.jsonl"
-    done = _finished_cases(done_file, seed, hidden, ids)
+    done = _finished_cases(done_file, seed, hidden, ids, design)
     if done and not score_only:
         log(f"{tier}: {len(done)} case(s) already in {done_file}: resuming with the other {cases - len(done)}")
     jobs_list = [CaseJob(i, seed, h, tier, str(out), str(shown_out or out), config, keep_data, i < plots_for,
-                         [c for c in ids if c not in h] if tier == "out_of_library" and set(h) <= set(ids) else None)
+                         [c for c in ids if c not in h] if tier == "out_of_library" and set(h) <= set(ids) else None,
+                         design)
                  for i, h in enumerate(hidden) if i not in done and not score_only]
     t0 = time.perf_counter()
     results = list(done.values())
@@ -441,7 +464,8 @@ def run_tier(tier: str, cases: int, seed: int, out: Path, jobs: int = 1, config=
         with owner, open(done_file, "a") as sink:
             for r in mapper(run_case, jobs_list):
                 results.append(r)
-                sink.write(json.dumps({"seed": seed, "library": ids, **dataclasses.asdict(r)}, default=float) + "\n")
+                sink.write(json.dumps({"seed": seed, "library": ids, "design": design, **dataclasses.asdict(r)},
+                                      default=float) + "\n")
                 sink.flush()
                 shrink = "failed: " + r.error if r.error else f"{r.status}, shrink {r.shrink:.3f}"
                 log(f"{tier} case {r.case:3d}: hidden {r.effects or ['none']}, found {r.found or ['none']}"
@@ -454,14 +478,15 @@ def run_tier(tier: str, cases: int, seed: int, out: Path, jobs: int = 1, config=
             "with --resume to continue") from exc
     results.sort(key=lambda r: r.case)
     command = (f"hwm gap-benchmark --tier {tier} --cases {cases} --seed {seed} --out {(shown_out or out).parent} "
-               f"--jobs {jobs}")
+               f"--jobs {jobs}" + (f" --design {design}" if design != DEFAULT_DESIGN else ""))
     if len(results) < cases:
         log(f"{tier}: scored {len(results)} of the {cases} planned cases (the run did not finish)")
     bench = {"tier": tier, "seed": seed, "command": command, "planned_cases": cases,
              "complete": len(results) == cases, **score(results, ids),
              "wall_seconds": time.perf_counter() - t0,
              "resumed_cases": len(done),
-             "design": {"operating_points_rpm_kg_z": OPERATING_POINTS, "ramp_s": RAMP_S, "hold_s": HOLD_S,
+             "design": {"name": design, "operating_points_rpm_kg_z": DESIGNS[design].operating_points,
+                        "ramp_s": RAMP_S, "hold_s": DESIGNS[design].hold_s,
                         "nuisance_tolerances": NUISANCE, "noise_factor": NOISE_FACTOR, "strength": STRENGTH,
                         "model_form": dataclasses.asdict(NUISANCE_SIZES) if tier != "clean" else None,
                         "step_factor": NUISANCE_STEP_FACTOR if tier != "clean" else 1.0,
@@ -475,10 +500,12 @@ def run_tier(tier: str, cases: int, seed: int, out: Path, jobs: int = 1, config=
 
 def run_benchmark(cases: int, seed: int, out: Path, tiers=TIERS, jobs: int = 1, config=None,
                   keep_data: bool = False, plots_for: int = 2, scheduler: str | None = None, log=print,
-                  shown_out: Path | None = None, score_only: bool = False) -> dict:
+                  shown_out: Path | None = None, score_only: bool = False, design: str = DEFAULT_DESIGN) -> dict:
     """Every tier in ``tiers``, each into ``out/<tier>/`` and scored on its own."""
     unknown = [t for t in tiers if t not in TIERS]
     if unknown:
         raise UsageError(f"--tier: unknown tier(s) {', '.join(unknown)}; tiers are {', '.join(TIERS)}")
+    if design not in DESIGNS:
+        raise UsageError(f"--design: unknown design {design!r}; designs are {', '.join(DESIGNS)}")
     return {t: run_tier(t, cases, seed, out / t, jobs, config, keep_data, plots_for, scheduler, log,
-                        (shown_out or out) / t, score_only) for t in tiers}
+                        (shown_out or out) / t, score_only, design) for t in tiers}
