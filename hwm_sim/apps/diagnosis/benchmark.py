@@ -44,8 +44,9 @@ class Design:
     hold_s: float
 
 
-# "4x8" is the benchmark's own (every figure in docs/gap-benchmark.md); "6x15" is shaped like the
-# data sets of issue 8 and bench/bench_diagnosis.py: three speeds, planar and off-plane unbalance
+# "4x8" is the benchmark's own (docs/gap-benchmark.md's figures unless a section says otherwise);
+# "6x15" is shaped like the data sets of issue 8 and bench/bench_diagnosis.py: three speeds,
+# planar and off-plane unbalance
 DESIGNS = {"4x8": Design(OPERATING_POINTS, HOLD_S),
            "6x15": Design(((450.0, 0.62, 0.0), (450.0, 0.80, 0.1), (611.0, 0.62, 0.0), (611.0, 0.62, 0.1),
                            (765.0, 0.50, 0.0), (765.0, 0.50, -0.1)), 12.0)}
@@ -306,17 +307,16 @@ def _covered(r: CaseResult, effect: str) -> bool:
 SIZE_RATIO_EDGES = (0.0, 0.25, 0.5, 1.0, math.inf)
 
 
-def _by_size_ratio(nameable: list[CaseResult], ok) -> list[dict] | None:
-    """Top-1 per band of the hidden effect's size over the unexpressed model form's (tiers with
-    model form, results that measured both)."""
+def _by_size_ratio(nameable: list[CaseResult], top1) -> list[dict] | None:
+    """``top1`` (a share of the cases it is given) per band of the hidden effect's size over the
+    unexpressed model form's (tiers with model form, results that measured both)."""
     sized = [r for r in nameable if r.effect_size_nf is not None and r.model_form_size_nf]
     if not sized:
         return None
     bands = []
     for lo, hi in itertools.pairwise(SIZE_RATIO_EDGES):
         band = [r for r in sized if lo <= r.effect_size_nf / r.model_form_size_nf < hi]
-        bands.append({"ratio_from": lo, "ratio_to": hi, "cases": len(band),
-                      "top1": float(np.mean([bool(ok(r)) and not r.error for r in band])) if band else None})
+        bands.append({"ratio_from": lo, "ratio_to": hi, "cases": len(band), "top1": top1(band)})
     return bands
 
 
@@ -350,7 +350,8 @@ def score(results: list[CaseResult], ids: list[str]) -> dict:
         "statuses": statuses,
         "top1_single_effect": rate(nameable, lambda r: r.found[:1] == r.effects),
         # the same, per band of effect size / unexplainable model-form size (a detection limit)
-        "top1_by_effect_to_model_form": _by_size_ratio(nameable, lambda r: r.found[:1] == r.effects),
+        "top1_by_effect_to_model_form": _by_size_ratio(
+            nameable, lambda band: rate(band, lambda r: r.found[:1] == r.effects)),
         "top1_single_effect_counting_ambiguous": rate(
             nameable, lambda r: r.effects[0] in r.found[:1] + r.ambiguous_with),
         "exact_set": rate(results, lambda r: sorted(r.found) == sorted(r.effects)),
