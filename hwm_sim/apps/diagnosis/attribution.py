@@ -263,6 +263,11 @@ class NamedParam:
         return None
 
 
+def _effects_of(params: list[NamedParam]) -> list[str]:
+    """The effects ``params`` belong to, each once, in their order."""
+    return list(dict.fromkeys(q.effect for q in params))
+
+
 @dataclass
 class Verdict:
     """What the diagnosis concludes, measured on the test runs."""
@@ -283,8 +288,13 @@ class Verdict:
     residual: list[dict]              # where the test residual after the effects lies
     not_confirmed: list[str]          # selected on the validation runs, refuted by the test runs
     selection_test_gain: float        # 1 - tolerance gap with the selected effects / recalibrated only
-    indistinct: list[str]             # selected, but every parameter's interval holds its null: not named
-    indistinct_params: list[NamedParam]  # their parameters, for the report
+    # parameters of the effects selected but not named: every parameter's interval holds its null
+    indistinct_params: list[NamedParam]
+
+    @property
+    def indistinct(self) -> list[str]:
+        """The effects selected but not named, in selection order."""
+        return _effects_of(self.indistinct_params)
 
 
 @dataclass
@@ -586,8 +596,7 @@ class Diagnosis:
         stat_recal, stat_after = statistic(t_test, recal_test), statistic(t_test, final_test)
         residual = localise(t_test, final_test)
         where = ", ".join(f"{e['name']} ({100 * e['share']:.0f} %)" for e in residual if e["by"] == "channel")
-        indistinct = list(dict.fromkeys(q.effect for q in refused))
-        why_none = _why_none(rejected, gain, indistinct)
+        why_none = _why_none(rejected, gain, _effects_of(refused))
         if not selected:
             if stat_recal <= threshold:
                 status, reason = "no_gap", (f"{why_none}; the recalibrated nominal model is within noise and the "
@@ -608,7 +617,7 @@ class Diagnosis:
                 f"does not explain the rest")
         verdict = Verdict(status, reason, selected, ambiguous, second_ambiguous, params, before, recal_gap, after,
                           tol_recal, tol_after, stat_recal, stat_after, threshold, residual, rejected, gain,
-                          indistinct, refused)
+                          refused)
         self.log(f"verdict: {status}: {reason}")
         return Result(split, self.tolerance, self.t_map, nominal_map, final_map, t_test, self.t_test_all,
                       nominal_test, recal_test, final_test, nominal_all, final_all, recal_fit, final_fit,

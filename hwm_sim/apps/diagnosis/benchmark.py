@@ -191,15 +191,18 @@ def make_case(case_dir: Path, number: int, seed: int, hidden: list[str], config=
                         (v - ideal_features[b][run_id][key]) / sigma[(run_id, *key)])
         return per_channel
 
-    def rms(per_channel: dict[str, list[float]]) -> float:
-        return float(np.sqrt(np.mean(np.square([x for xs in per_channel.values() for x in xs]))))
+    def rms(xs: list[float]) -> float:
+        return float(np.sqrt(np.mean(np.square(xs))))
+
+    def overall(per_channel: dict[str, list[float]]) -> float:
+        return rms([x for xs in per_channel.values() for x in xs])
 
     change = difference("truth", "bare")
-    footprint = sorted(change, key=lambda ch: -float(np.sqrt(np.mean(np.square(change[ch])))))
+    footprint = sorted(change, key=lambda ch: -rms(change[ch]))
     return {"case": number, "effects": hidden, "params": truth_params, "nuisance": tolerances, "noise_factor": noise,
             "highpass_hz": highpass, "footprint": footprint[:FOOTPRINT_CHANNELS] if hidden else [],
-            "effect_size_nf": rms(change) if hidden else None,
-            "model_form_size_nf": rms(difference("bare", "expressible")) if model_form else 0.0}
+            "effect_size_nf": overall(change) if hidden else None,
+            "model_form_size_nf": overall(difference("bare", "expressible")) if model_form else 0.0}
 
 
 @dataclass
