@@ -7,7 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from hwm_sim.apps.diagnosis.attribution import NamedParam, default_split, run_jackknife_stderr
+from hwm_sim.apps.diagnosis.attribution import NamedParam, cross_validated_residual, default_split, run_jackknife_stderr
 from hwm_sim.apps.diagnosis.features import pooled_floor
 from hwm_sim.apps.diagnosis.modelform import TOLERANCE
 from hwm_sim.apps.diagnosis.tolerance import Tolerance, statistic
@@ -94,6 +94,28 @@ def test_the_run_jackknife_sees_runs_that_disagree_and_nothing_when_they_agree()
     refits = np.array([np.linalg.lstsq(jac[run_of != g], disagree[run_of != g], rcond=None)[0]
                        for g in "abc"])
     assert s_slope == pytest.approx(np.sqrt(2 / 3 * np.sum((refits[:, 1] - refits[:, 1].mean()) ** 2)))
+
+
+def test_cross_validation_predicts_each_run_from_the_others_within_the_parameter_ranges():
+    rng = np.random.default_rng(5)
+    x = np.tile(np.linspace(0.0, 1.0, 20), 3)
+    run_of = np.repeat(["a", "b", "c"], 20)
+    jac = np.stack([np.ones_like(x), x], axis=1)
+    y = 1.0 + np.repeat([1.7, 2.0, 2.3], 20) * x + 0.01 * rng.standard_normal(len(x))
+    theta = np.linalg.lstsq(jac, y, rcond=None)[0]
+    r = jac @ theta - y
+    wide = (np.full(2, -10.0), np.full(2, 10.0))
+    cv = cross_validated_residual(jac, r, run_of, wide)
+    # exact for a linear model: each run's residual under the fit on the other two
+    for g in "abc":
+        others = np.linalg.lstsq(jac[run_of != g], y[run_of != g], rcond=None)[0]
+        assert np.allclose(cv[run_of == g], jac[run_of == g] @ others - y[run_of == g])
+    # held out, a run is predicted worse than it is fitted
+    assert np.sum(cv ** 2) > np.sum(r ** 2)
+    # a parameter that may not move keeps every prediction at the joint fit's residual
+    assert np.allclose(cross_validated_residual(jac, r, run_of, (np.zeros(2), np.full(2, 1e-12))), r)
+    # one run: nothing to leave out
+    assert np.allclose(cross_validated_residual(jac, r, np.repeat("a", 60), wide), r)
 
 
 def test_the_tolerance_members_perturb_the_model_they_are_given_after_its_first_part():

@@ -157,14 +157,15 @@ def _second_stage(monkeypatch, polished_chi2: float):
     monkeypatch.setattr(attribution, "probe_start", lambda replayer, target, spec, eff: spec)
     judged = []
 
-    def score(effects, f, ref_fit, ref_val, p):
+    def score(effects, f, ref_fit, ref_val, p, ref_jac_val):
         judged.append(ref_fit)
-        return attribution.Candidate(effects, f, p, ref_val, 0.0, 0.0, 1.0, 0.0, False, 0.0, np.zeros(0))
+        return attribution.Candidate(effects, f, p, ref_val, 0.0, 0.0, 1.0, 0.0, False, 0.0, np.zeros(0), 1.0, None)
     monkeypatch.setattr(d, "_score", score, raising=False)
     monkeypatch.setattr(d, "_judge", lambda scored: None, raising=False)
-    monkeypatch.setattr(d, "_polish", lambda scored, ref_fit, ref_val: scored, raising=False)
+    monkeypatch.setattr(d, "_polish", lambda scored, ref_fit, ref_val, ref_jac_val: scored, raising=False)
     monkeypatch.setattr(d, "log", lambda m: None, raising=False)
-    best = attribution.Candidate(("a",), first, 0, np.full(4, 3.0), 0.0, 0.0, 3.0, 0.5, False, 0.5, np.zeros(0))
+    best = attribution.Candidate(("a",), first, 0, np.full(4, 3.0), 0.0, 0.0, 3.0, 0.5, False, 0.5, np.zeros(0),
+                                 3.0, None)
     ref, _ = d._second(best, ["b"])
     return ref, judged
 
@@ -181,7 +182,7 @@ def test_a_second_effect_is_judged_against_the_first_polished_once_more(monkeypa
 def _candidate(name: str, n_params: int, chi2_val: float, significant: bool = True):
     r_val = np.full(100, math.sqrt(chi2_val / 100))
     c = attribution.Candidate((name,), None, n_params, r_val, 0.0, 0.0, math.sqrt(chi2_val), 0.5, False, 0.5,
-                              np.zeros(0))
+                              np.zeros(0), math.sqrt(chi2_val), None)
     c.significant = significant
     return c
 

@@ -7,13 +7,14 @@
 2. Model-form tolerance (:mod:`.tolerance`): residuals are weighed by noise and the declared
    tolerance together, in fits, tests and the verdict.
 3. Recalibration baseline: the nominal parameters alone fitted on the fit runs.
-4. Every candidate fitted with the baseline on the fit runs, scored on the validation runs.
-   Significant when, after a Holm correction over the candidates, both the fit-run and the
+4. Every candidate fitted with the baseline on the fit runs, scored on the validation runs,
+   and ranked by its cross-validated gap over every training run (each predicted by the fit
+   on the others, linearised: :func:`cross_validated_residual`).  Significant when, after a Holm correction over the candidates, both the fit-run and the
    validation improvement over the baseline pass an F test, the validation gap shrinks
    by at least ``MIN_GAIN`` beyond the baseline's, and the fit-run gain beats what the
    candidate gains on model form alone (:meth:`Diagnosis._model_form_gains`, :func:`model_form_bar`).  An effect whose
    fitted parameters sit at their null is never named.  Candidates whose validation fit cannot be told from the
-   best's (F test at ``AMBIGUITY_P``) are reported together as ambiguous, and the one of them
+   best-ranked one's (F test at ``AMBIGUITY_P``) are reported together as ambiguous, and the one of them
    with the fewest parameters is named (:meth:`Diagnosis._simplest`).
 5. Forward selection: only while the chosen effect leaves a validation residual beyond noise
    plus tolerance, the ``SECOND_EFFECT_TRIES`` next candidates are tried on top of it and
@@ -43,7 +44,7 @@ from scipy.stats import norm
 from hwm_sim.apps.diagnosis.effects import EffectError
 from hwm_sim.apps.diagnosis.effects.builtin import Recalibration
 from hwm_sim.apps.diagnosis.features import pooled_floor
-from hwm_sim.apps.diagnosis.fit import Fit, Spec, Target, evaluate, fit, probe_start
+from hwm_sim.apps.diagnosis.fit import Fit, Spec, Target, evaluate, fit, jacobian, probe_start
 from hwm_sim.apps.diagnosis.replay import Replayer
 from hwm_sim.apps.diagnosis.tolerance import MEMBERS, SEED, Tolerance, ensemble, statistic
 from hwm_sim.apps.errors import UsageError
@@ -123,6 +124,37 @@ def default_split(runs, heldout=None) -> Split:
     return Split(fit_runs, validation, test, notes)
 
 
+def _leave_one_run_out(jac: np.ndarray, residual: np.ndarray, run_of,
+                       bounds=None) -> list[tuple[np.ndarray, np.ndarray]]:
+    """For every run g: (its rows, the parameter move of the fit on the other runs), the move one
+    Gauss-Newton step from the solution (residual and Jacobian there; no new simulation), kept
+    within ``bounds`` (lower, upper arrays of the move) if given."""
+    run_of = np.asarray(run_of)
+    runs = sorted(set(run_of.tolist()))
+    if len(runs) < 2 or not jac.shape[1]:
+        return []
+    out = []
+    for g in runs:
+        keep = run_of != g
+        if bounds is None:
+            move = -np.linalg.pinv(jac[keep]) @ residual[keep]
+        else:
+            lower, upper = bounds
+            span = np.maximum(upper - lower, 1e-300)
+            move = lsq_linear(jac[keep] * span, -residual[keep], bounds=(lower / span, upper / span)).x * span
+        out.append((~keep, move))
+    return out
+
+
+def cross_validated_residual(jac: np.ndarray, residual: np.ndarray, run_of, bounds) -> np.ndarray:
+    """Every run's residual as the fit on the other runs predicts it (leave one run out,
+    linearised at the solution: :func:`_leave_one_run_out` within the parameters' ranges)."""
+    out = residual.copy()
+    for rows, move in _leave_one_run_out(jac, residual, run_of, bounds):
+        out[rows] = residual[rows] + jac[rows] @ move
+    return out
+
+
 def run_jackknife_stderr(jac: np.ndarray, residual: np.ndarray, run_of) -> np.ndarray:
     """Jackknife standard error over runs of a least-squares fit (residual and Jacobian at its
     solution, ``run_of`` the run of every row): each run left out in turn, the parameters move
@@ -130,12 +162,11 @@ def run_jackknife_stderr(jac: np.ndarray, residual: np.ndarray, run_of) -> np.nd
     parameter differently under each run's conditions (speed, load), so this sees a model form
     the declared tolerance underrates; the fit's own error cannot, its residuals being taken as
     independent."""
-    run_of = np.asarray(run_of)
-    runs = sorted(set(run_of.tolist()))
-    if len(runs) < 2 or not jac.shape[1]:
+    folds = _leave_one_run_out(jac, residual, run_of)
+    if not folds:
         return np.zeros(jac.shape[1])
-    moves = np.array([-np.linalg.pinv(jac[run_of != g]) @ residual[run_of != g] for g in runs])
-    g = len(runs)
+    moves = np.array([move for _, move in folds])
+    g = len(folds)
     return np.sqrt((g - 1) / g * np.sum((moves - moves.mean(axis=0)) ** 2, axis=0))
 
 
@@ -198,6 +229,10 @@ class Candidate:
     at_null: bool
     fit_gain: float                  # 1 - fit-run gap / the reference model's
     model_form_gains: np.ndarray     # its fit-run gain on each model-form member alone
+    # gap over every training run, each predicted by the fit on the others (the validation
+    # gap when the split has no separate validation run): what candidates are ranked by
+    cv_gap: float
+    jac_val: np.ndarray | None       # its Jacobian on the validation runs (None without a separate one)
     model_form_bar: float = math.inf  # what fit_gain must beat (:func:`model_form_bar`)
     p_adjusted: float = 1.0
     significant: bool = False
@@ -378,6 +413,8 @@ class Diagnosis:
         self.mapper = mapper or (lambda fn, jobs: run_batch(fn, jobs, workers))
         self.log = log or (lambda msg: None)
         self.split = default_split(loaded.runs, heldout)
+        val_ids = {r.run_id for r in self.split.validation}
+        self.cross_validates = bool(val_ids) and not val_ids & {r.run_id for r in self.split.fit}
         self.recal = Recalibration()
         self.replayer = Replayer(cfg.simulation.model)
 
@@ -393,8 +430,10 @@ class Diagnosis:
             return fit(self.replayer, target, spec, workers=1, max_evaluations=POLISH_EVALUATIONS)
         return fit(self.replayer, target, spec, workers=1, known_columns=None if base is None else base.jac)
 
-    def _score(self, effects: tuple, f: Fit, ref_fit: Fit, ref_val: np.ndarray, p_extra: int) -> Candidate:
+    def _score(self, effects: tuple, f: Fit, ref_fit: Fit, ref_val: np.ndarray, p_extra: int,
+               ref_jac_val: np.ndarray | None) -> Candidate:
         r_val = evaluate(self.replayer, self.t_val, f.parts)
+        jac_val = self._validation_jacobian(f, r_val, ref_jac_val)
         chi2_v, chi2_v0 = float(r_val @ r_val), float(ref_val @ ref_val)
         own = [(q, v) for (e, q), v in zip(f.spec.params(), f.x) if e.id == effects[-1]]
         at_null = all(abs(v - q.null) <= AT_BOUND * (q.hi - q.lo) for q, v in own)
@@ -403,7 +442,31 @@ class Diagnosis:
                          p_val=_f_pvalue(chi2_v0, chi2_v, p_extra, len(r_val)), val_gap=gap(r_val),
                          gain=1.0 - gap(r_val) / max(gap(ref_val), 1e-300), at_null=at_null,
                          fit_gain=1.0 - math.sqrt(f.chi2 / max(ref_fit.chi2, 1e-300)),
-                         model_form_gains=self._model_form_gains(f, len(f.x) - len(own)))
+                         model_form_gains=self._model_form_gains(f, len(f.x) - len(own)),
+                         cv_gap=self._cross_validated_gap(f, r_val, jac_val), jac_val=jac_val)
+
+    def _validation_jacobian(self, f: Fit, r_val: np.ndarray, known: np.ndarray | None) -> np.ndarray | None:
+        """``f``'s Jacobian on the validation runs at its solution, the first columns ``known``
+        (its reference's, as the fit itself reuses them): what cross-validation needs of runs
+        the fit did not see.  None when there is no separate validation run or no fit Jacobian."""
+        if not self.cross_validates or f.jac is None or f.jac.shape != (len(self.t_fit.keys), len(f.x)):
+            return None
+        return jacobian(self.replayer, self.t_val, f.spec, f.x, r_val, known)
+
+    def _cross_validated_gap(self, f: Fit, r_val: np.ndarray, jac_val: np.ndarray | None) -> float:
+        """The gap of every training run as the fit on the other training runs predicts it
+        (:func:`cross_validated_residual`).  One validation run is one speed and one load: a
+        candidate that happens to suit it outranks the right one (the 6 x 15 s benchmark of
+        seed 58211 read drum_gyroscopic as mass_error so twice).  Leaving each training run out
+        in turn scores every candidate on all of them, with no new simulation beyond the
+        validation Jacobian."""
+        if jac_val is None:
+            return gap(r_val)
+        params = [q for _, q in f.spec.params()]
+        bounds = (np.array([q.lo for q in params]) - f.x, np.array([q.hi for q in params]) - f.x)
+        run_of = [k[0] for k in self.t_fit.keys] + [k[0] for k in self.t_val.keys]
+        return gap(cross_validated_residual(np.vstack([f.jac, jac_val]), np.concatenate([f.residual, r_val]),
+                                            run_of, bounds))
 
     def _model_form_gains(self, f: Fit, n_ref: int) -> np.ndarray:
         """The fit-run gain the last effect of ``f`` achieves when the data are one
@@ -442,13 +505,15 @@ class Diagnosis:
             s.significant = bool(p < ALPHA and s.gain >= MIN_GAIN and not s.at_null
                                  and s.fit_gain > s.model_form_bar)
 
-    def _polish(self, scored: list[Candidate], ref_fit: Fit, ref_val: np.ndarray) -> list[Candidate]:
-        """Refit the leading candidates (by validation gap) from where screening left them."""
-        lead = sorted(scored, key=lambda s: s.val_gap)[:POLISH]
+    def _polish(self, scored: list[Candidate], ref_fit: Fit, ref_val: np.ndarray,
+                ref_jac_val: np.ndarray | None) -> list[Candidate]:
+        """Refit the leading candidates (by cross-validated gap) from where screening left them."""
+        lead = sorted(scored, key=lambda s: s.cv_gap)[:POLISH]
 
         def again(s):
             spec = Spec(s.fit.spec.effects, s.fit.spec.free, s.fit.values())
-            return self._score(s.effects, self._fit(self.t_fit, spec, polish=True), ref_fit, ref_val, s.p_extra)
+            return self._score(s.effects, self._fit(self.t_fit, spec, polish=True), ref_fit, ref_val, s.p_extra,
+                               ref_jac_val)
 
         better = dict(zip([s.effects for s in lead], self.mapper(again, lead)))
         out = [better.get(s.effects, s) for s in scored]
@@ -456,10 +521,10 @@ class Diagnosis:
         return out
 
     def _simplest(self, best: Candidate, others: list[Candidate]) -> tuple[Candidate, list[str]]:
-        """The candidate named among ``best`` (the lowest validation gap) and the significant
+        """The candidate named among ``best`` (the lowest cross-validated gap) and the significant
         ``others`` whose validation fit cannot be told from it, and the rest of that group,
         reported as ambiguous.  The data cannot choose within the group, so the explanation
-        with the fewest parameters is named, ties going to the lower validation gap: a
+        with the fewest parameters is named, ties going to the better ranked: a
         many-parameter effect bends to mimic a one-parameter one more easily than the
         reverse."""
         n = len(best.r_val)
@@ -498,8 +563,10 @@ class Diagnosis:
         recal_spec = Spec([self.recal], [self.recal.id], {self.recal.id: self.recal.null_params()})
         recal_fit = self._fit(self.t_fit, recal_spec)
         recal_val = evaluate(self.replayer, self.t_val, recal_fit.parts)
+        recal_jac_val = self._validation_jacobian(recal_fit, recal_val, None)
         self.val_gaps = (gap(evaluate(self.replayer, self.t_val, [])), gap(recal_val))
-        self.log(f"validation gap nominal {self.val_gaps[0]:.3g}, recalibrated {self.val_gaps[1]:.3g} "
+        self.log(f"validation gap nominal {self.val_gaps[0]:.3g}, recalibrated {self.val_gaps[1]:.3g}; "
+                 f"cross-validated recalibrated {self._cross_validated_gap(recal_fit, recal_val, recal_jac_val):.3g} "
                  "(noise + tolerance units)")
 
         def candidate(cid):
@@ -509,14 +576,15 @@ class Diagnosis:
             spec = Spec([self.recal, eff], [self.recal.id, cid],
                         {self.recal.id: self.recal.null_params(), cid: eff.null_params()})
             f = self._fit(self.t_fit, probe_start(self.replayer, self.t_fit, spec, eff), recal_fit)
-            return self._score((cid,), f, recal_fit, recal_val, len(eff.params))
+            return self._score((cid,), f, recal_fit, recal_val, len(eff.params), recal_jac_val)
 
         scored = self.mapper(candidate, self.candidates)
         self._judge(scored)
-        scored = self._polish(scored, recal_fit, recal_val)
-        ranked = sorted(scored, key=lambda s: s.val_gap)
+        scored = self._polish(scored, recal_fit, recal_val, recal_jac_val)
+        ranked = sorted(scored, key=lambda s: s.cv_gap)
         for s in ranked:
-            self.log(f"  {s.name:<22} validation gap {s.val_gap:.3g}  p {s.p_adjusted:.2g}  fit-run gain "
+            self.log(f"  {s.name:<22} cross-validated gap {s.cv_gap:.3g}  validation gap {s.val_gap:.3g}  "
+                     f"p {s.p_adjusted:.2g}  fit-run gain "
                      f"{s.fit_gain:.2f} (model form alone up to {s.model_form_gain:.2f}, bar {s.model_form_bar:.2f})"
                      f"{'  significant' if s.significant else ''}{'  (at its null)' if s.at_null else ''}")
         val_threshold = self.val_threshold = self.tolerance.threshold(self.t_val)
@@ -532,7 +600,7 @@ class Diagnosis:
                      f"{statistic(self.t_val, best.r_val):.3g} (explained below {val_threshold:.3g})")
             if tries and statistic(self.t_val, best.r_val) > val_threshold:
                 best_fit, second = self._second(best, tries)
-                chosen = [s for s in sorted(second, key=lambda s: s.val_gap) if s.significant]
+                chosen = [s for s in sorted(second, key=lambda s: s.cv_gap) if s.significant]
                 if chosen:
                     added, second_ambiguous = self._simplest(chosen[0], second)
                     selected.append(added.name)
@@ -666,13 +734,14 @@ class Diagnosis:
             spec = probe_start(self.replayer, self.t_fit, Spec([self.recal, first, eff],
                                                                [self.recal.id, first.id, cid], start), eff)
             return self._score((first.id, cid), self._fit(self.t_fit, spec, base_fit), base_fit, base_val,
-                               len(eff.params))
+                               len(eff.params), best.jac_val)
 
         scored = self.mapper(add, tries)
         self._judge(scored)
-        scored = self._polish(scored, base_fit, base_val)
+        scored = self._polish(scored, base_fit, base_val, best.jac_val)
         for s in scored:
-            self.log(f"  + {'+'.join(s.effects):<28} validation gap {s.val_gap:.3g}  p {s.p_adjusted:.2g}  fit-run "
+            self.log(f"  + {'+'.join(s.effects):<28} cross-validated gap {s.cv_gap:.3g}  validation gap "
+                     f"{s.val_gap:.3g}  p {s.p_adjusted:.2g}  fit-run "
                      f"gain {s.fit_gain:.2f} (model form alone up to {s.model_form_gain:.2f}, "
                      f"bar {s.model_form_bar:.2f})"
                      f"{'  significant' if s.significant else ''}")

@@ -89,16 +89,43 @@ def simulate_features(replayer: Replayer, runs, parts_list, workers: int | None)
     return out
 
 
+def _forward_jacobian(residuals, spec: Spec, x: np.ndarray, known_columns: np.ndarray | None) -> np.ndarray:
+    """Forward-difference Jacobian at ``x`` of ``residuals`` (a list of points -> their residuals,
+    simulated together); the first ``known_columns.shape[1]`` columns are taken as given."""
+    params = spec.params()
+    first = 0 if known_columns is None else known_columns.shape[1]
+    points = []
+    for j in range(first, len(x)):
+        q, xp = params[j][1], x.copy()
+        step = q.fd_step()
+        # step inwards at the upper bound
+        xp[j] = x[j] + step if x[j] + step <= q.hi else x[j] - step
+        points.append(xp)
+    r0, *rs = residuals([x, *points])
+    cols = [(r - r0) / (p[j] - x[j]) for j, (r, p) in enumerate(zip(rs, points), start=first)]
+    return np.stack(([known_columns[:, j] for j in range(first)] if first else []) + cols, axis=1)
+
+
+def jacobian(replayer: Replayer, target: Target, spec: Spec, x: np.ndarray, r0: np.ndarray,
+             known_columns: np.ndarray | None = None, workers: int | None = 1) -> np.ndarray:
+    """The Jacobian a fit of ``spec`` would use (forward differences, the same steps) at ``x`` on
+    ``target``'s runs, whose residual there is ``r0``: for runs the fit did not see."""
+    x = np.asarray(x, float)
+
+    def residuals(xs):
+        feats = simulate_features(replayer, target.runs, [spec.parts(p) for p in xs[1:]], workers)
+        return [r0] + [target.residual(f) for f in feats]
+    return _forward_jacobian(residuals, spec, x, known_columns)
+
+
 def fit(replayer: Replayer, target: Target, spec: Spec, workers: int | None = 1,
         max_evaluations: int = MAX_EVALUATIONS, known_columns: np.ndarray | None = None) -> Fit:
     """``known_columns`` (n, k): Jacobian columns of the first k parameters, reused instead of
     re-simulated (the baseline's, when a candidate is fitted on top of a fitted baseline: its
     columns barely change, and the candidate's own columns carry the new information)."""
     params = spec.params()
-    first = 0 if known_columns is None else known_columns.shape[1]
     lo = np.array([q.lo for _, q in params])
     hi = np.array([q.hi for _, q in params])
-    steps = np.array([q.fd_step() for _, q in params])
     cache: dict[bytes, np.ndarray] = {}
 
     def residuals(xs) -> list[np.ndarray]:
@@ -113,16 +140,7 @@ def fit(replayer: Replayer, target: Target, spec: Spec, workers: int | None = 1,
         return residuals([np.asarray(x, float)])[0]
 
     def jac(x):
-        x = np.asarray(x, float)
-        points = []
-        for j in range(first, len(x)):
-            xp = x.copy()
-            # step inwards at the upper bound
-            xp[j] = x[j] + steps[j] if x[j] + steps[j] <= hi[j] else x[j] - steps[j]
-            points.append(xp)
-        r0, *rs = residuals([x, *points])
-        cols = [(r - r0) / (p[j] - x[j]) for j, (r, p) in enumerate(zip(rs, points), start=first)]
-        return np.stack(([known_columns[:, j] for j in range(first)] if first else []) + cols, axis=1)
+        return _forward_jacobian(residuals, spec, np.asarray(x, float), known_columns)
 
     x0 = np.clip(spec.x0(), lo, hi)
     if len(x0) == 0:

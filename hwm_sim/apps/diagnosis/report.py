@@ -84,14 +84,15 @@ def build_report(res, loaded, effects: dict, dataset: str, config: str, calibrat
         lo, hi = res.bootstrap[s.name]
         candidates.append({
             "effect": s.name, "params": params, "param_stderr": errs,
-            "heldout_gap": s.val_gap, "heldout_gap_band": [lo, hi],
+            "heldout_gap": s.val_gap, "heldout_gap_band": [lo, hi], "cross_validated_gap": s.cv_gap,
             "shrink": 1.0 - s.val_gap / res.nominal_val_gap if res.nominal_val_gap else math.nan,
             "gain_over_recalibration": s.gain, "significant": s.significant, "at_null": s.at_null,
             "p_value": s.p_adjusted, "p_train": s.p_fit, "p_heldout": s.p_val,
             "fit_gain": s.fit_gain, "model_form_gain": s.model_form_gain, "model_form_bar": s.model_form_bar,
             "model_form_gains": s.model_form_gains.tolist(),
         })
-    second = [{"effects": list(s.effects), "heldout_gap": s.val_gap, "significant": s.significant,
+    second = [{"effects": list(s.effects), "heldout_gap": s.val_gap, "cross_validated_gap": s.cv_gap,
+               "significant": s.significant,
                "p_value": s.p_adjusted, "gain_over_first": s.gain, "fit_gain": s.fit_gain,
                "model_form_gain": s.model_form_gain, "model_form_bar": s.model_form_bar} for s in res.second]
     recal_params, recal_errs = _params(res.recal_fit, "recalibration")
