@@ -9,13 +9,15 @@
 3. Recalibration baseline: the nominal parameters alone fitted on the fit runs.
 4. Every candidate fitted with the baseline on the fit runs, scored on the validation runs,
    and ranked by its cross-validated gap over every training run (each predicted by the fit
-   on the others, linearised: :func:`cross_validated_residual`).  Significant when, after a Holm correction over the candidates, both the fit-run and the
-   validation improvement over the baseline pass an F test, the validation gap shrinks
-   by at least ``MIN_GAIN`` beyond the baseline's, and the fit-run gain beats what the
-   candidate gains on model form alone (:meth:`Diagnosis._model_form_gains`, :func:`model_form_bar`).  An effect whose
-   fitted parameters sit at their null is never named.  Candidates whose validation fit cannot be told from the
-   best-ranked one's (F test at ``AMBIGUITY_P``) are reported together as ambiguous, and the one of them
-   with the fewest parameters is named (:meth:`Diagnosis._simplest`).
+   on the others, linearised: :func:`cross_validated_residual`).  Significant when, after a
+   Holm correction over the candidates, both the fit-run and the validation improvement over
+   the baseline pass an F test, the validation gap shrinks by at least ``MIN_GAIN`` beyond the
+   baseline's, and the fit-run gain beats what the candidate gains on model form alone
+   (:meth:`Diagnosis._model_form_gains`, :func:`model_form_bar`).  An effect whose fitted
+   parameters sit at their null is never named.  Candidates whose validation fit cannot be
+   told from the best-ranked one's (F test at ``AMBIGUITY_P``) are reported together as
+   ambiguous, and the one of them with the fewest parameters is named
+   (:meth:`Diagnosis._simplest`).
 5. Forward selection: only while the chosen effect leaves a validation residual beyond noise
    plus tolerance, the ``SECOND_EFFECT_TRIES`` next candidates are tried on top of it and
    kept under the same tests against the one-effect model, on the validation runs.  That

@@ -250,13 +250,15 @@ def report_md(rep: dict, plots: list[str]) -> str:
         lines += ["", f"Calibrated model: `{cal['path']}`" + (
             "; not expressible in a config (replay only): " + "; ".join(cal["not_expressed"])
             if cal["not_expressed"] else "") + "."]
-    lines += ["", "## Candidates (fitted on the fit runs with the recalibration, scored on the validation runs)", "",
-              "| effect | validation tolerance gap (16-84 %) | gain over recalibration | fit-run gain "
-              "(model form alone: largest, bar) | p (Holm) | significant | params |",
-              "|---|---:|---:|---:|---:|---|---|"]
+    lines += ["", "## Candidates (fitted on the fit runs with the recalibration, scored on the validation runs, "
+              "ranked by the cross-validated gap over every training run)", "",
+              "| effect | cross-validated gap | validation tolerance gap (16-84 %) | gain over recalibration | "
+              "fit-run gain (model form alone: largest, bar) | p (Holm) | significant | params |",
+              "|---|---:|---:|---:|---:|---:|---|---|"]
     for c in rep["candidates"]:
         lo, hi = c["heldout_gap_band"]
-        lines.append(f"| {c['effect']} | {_fmt(c['heldout_gap'])} ({_fmt(lo)}-{_fmt(hi)}) | "
+        lines.append(f"| {c['effect']} | {_fmt(c['cross_validated_gap'])} | {_fmt(c['heldout_gap'])} "
+                     f"({_fmt(lo)}-{_fmt(hi)}) | "
                      f"{_fmt(c['gain_over_recalibration'])} | {_fmt(c['fit_gain'])} "
                      f"({_fmt(c['model_form_gain'])}, {_fmt(c['model_form_bar'])}) | "
                      f"{c['p_value']:.2g} | "
@@ -265,7 +267,8 @@ def report_md(rep: dict, plots: list[str]) -> str:
     if rep["second_effect"]:
         lines += ["", "Second effect on top of the first:", ""]
         for s in rep["second_effect"]:
-            lines.append(f"- {' + '.join(s['effects'])}: validation tolerance gap {_fmt(s['heldout_gap'])}, "
+            lines.append(f"- {' + '.join(s['effects'])}: cross-validated gap {_fmt(s['cross_validated_gap'])}, "
+                         f"validation tolerance gap {_fmt(s['heldout_gap'])}, "
                          f"fit-run gain {_fmt(s['fit_gain'])} (model form alone up to "
                          f"{_fmt(s['model_form_gain'])}, bar {_fmt(s['model_form_bar'])}), "
                          f"p {s['p_value']:.2g}{', significant' if s['significant'] else ''}")
