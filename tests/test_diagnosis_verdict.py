@@ -3,12 +3,14 @@ and effects the test runs refute are not named."""
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from hwm_sim.apps.diagnosis import attribution
 from hwm_sim.apps.diagnosis.attribution import MIN_GAIN, Diagnosis, NamedParam, Split, model_form_bar
+from hwm_sim.apps.diagnosis.effects import Param
 from hwm_sim.apps.diagnosis.fit import Fit, Spec
 
 
@@ -202,3 +204,38 @@ def test_of_candidates_the_data_cannot_tell_apart_the_one_with_fewest_parameters
     twin = _candidate("twin", 3, 101.0)
     chosen, ambiguous = d._simplest(best, [best, twin])
     assert chosen is best and ambiguous == ["twin"] and len(said) == 1
+
+
+class _Linear:
+    """An effect with two parameters of range [-5, 5] and null 0, for fits made by hand."""
+    id = "lin"
+    params = tuple(Param(n, -5.0, 5.0, 0.0, "-", 1.0) for n in ("c", "k"))
+
+
+def test_candidates_are_ranked_on_every_training_run_each_predicted_by_the_others():
+    # a straight line over two fit runs and one validation run; the fit on the fit runs, then
+    # every training run predicted by the fit on the other two: for a linear model the exact
+    # leave-one-run-out refit
+    rng = np.random.default_rng(8)
+    t = np.linspace(0.0, 1.0, 15)
+    jac_run = np.stack([np.ones_like(t), t], axis=1)
+    y = {g: 0.5 + slope * t + 0.02 * rng.standard_normal(len(t)) for g, slope in (("a", 1.0), ("b", 1.4), ("c", 0.7))}
+    jac_fit = np.vstack([jac_run, jac_run])
+    x = np.linalg.lstsq(jac_fit, np.r_[y["a"], y["b"]], rcond=None)[0]
+    f = Fit(Spec([_Linear()], ["lin"], {"lin": {"c": 0.0, "k": 0.0}}), x, [], 0.0, 30, np.zeros(2), jac_fit,
+            jac_fit @ x - np.r_[y["a"], y["b"]])
+    r_val = jac_run @ x - y["c"]
+    d = _diagnosis({})
+    d.t_fit = SimpleNamespace(keys=[(g, "steady", "ch", i) for g in "ab" for i in range(len(t))])
+    d.t_val = SimpleNamespace(keys=[("c", "steady", "ch", i) for i in range(len(t))])
+    exact = []
+    for g in "abc":
+        others = [h for h in "abc" if h != g]
+        xg = np.linalg.lstsq(np.vstack([jac_run] * 2), np.r_[y[others[0]], y[others[1]]], rcond=None)[0]
+        exact.append(jac_run @ xg - y[g])
+    d.cross_validates = True
+    assert d._cross_validated_gap(f, r_val, jac_run) == pytest.approx(attribution.gap(np.concatenate(exact)))
+    # no separate validation run: no validation Jacobian, and the validation gap ranks
+    d.cross_validates = False
+    assert d._validation_jacobian(f, r_val, None) is None
+    assert d._cross_validated_gap(f, r_val, None) == attribution.gap(r_val)
