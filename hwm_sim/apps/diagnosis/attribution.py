@@ -449,8 +449,8 @@ class Diagnosis:
 
     def _validation_jacobian(self, f: Fit, r_val: np.ndarray, known: np.ndarray | None) -> np.ndarray | None:
         """``f``'s Jacobian on the validation runs at its solution, the first columns ``known``
-        (its reference's, as the fit itself reuses them): what cross-validation needs of runs
-        the fit did not see.  None when there is no separate validation run or no fit Jacobian."""
+        (its reference's, as the screening fits reuse them): what cross-validation needs of
+        runs the fit did not see.  None when there is no separate validation run or no fit Jacobian."""
         if not self.cross_validates or f.jac is None or f.jac.shape != (len(self.t_fit.keys), len(f.x)):
             return None
         return jacobian(self.replayer, self.t_val, f.spec, f.x, r_val, known)
