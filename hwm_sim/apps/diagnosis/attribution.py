@@ -451,9 +451,13 @@ class Diagnosis:
         """``f``'s Jacobian on the validation runs at its solution, the first columns ``known``
         (its reference's, as the screening fits reuse them): what cross-validation needs of
         runs the fit did not see.  None when there is no separate validation run or no fit Jacobian."""
-        if not self.cross_validates or f.jac is None or f.jac.shape != (len(self.t_fit.keys), len(f.x)):
+        if not self.cross_validates or not self._has_fit_jacobian(f):
             return None
         return jacobian(self.replayer, self.t_val, f.spec, f.x, r_val, known)
+
+    def _has_fit_jacobian(self, f: Fit) -> bool:
+        """``f`` carries its Jacobian on the fit runs (one column per parameter)."""
+        return f.jac is not None and f.jac.shape == (len(self.t_fit.keys), len(f.x))
 
     def _cross_validated_gap(self, f: Fit, r_val: np.ndarray, jac_val: np.ndarray | None) -> float:
         """The gap of every training run as the fit on the other training runs predicts it
@@ -479,7 +483,7 @@ class Diagnosis:
         soaks up a share of any model-form residual; the F tests, which take the residual
         for independent noise, cannot tell that share from a real effect, this can."""
         t = self.t_fit
-        if f.jac is None or f.jac.shape != (len(t.keys), len(f.x)) or n_ref >= len(f.x):
+        if not self._has_fit_jacobian(f) or n_ref >= len(f.x):
             return np.zeros(0)
         params = [q for _, q in f.spec.params()]
         span = np.array([q.hi - q.lo for q in params])

@@ -89,6 +89,20 @@ def simulate_features(replayer: Replayer, runs, parts_list, workers: int | None)
     return out
 
 
+def _cached_residuals(replayer: Replayer, target: Target, spec: Spec, workers: int | None,
+                      cache: dict[bytes, np.ndarray]):
+    """points -> their residuals on ``target``, simulated together, each point only once
+    (``cache``: point bytes -> residual)."""
+    def residuals(xs) -> list[np.ndarray]:
+        todo = [x for x in xs if x.tobytes() not in cache]
+        if todo:
+            feats = simulate_features(replayer, target.runs, [spec.parts(x) for x in todo], workers)
+            for x, f in zip(todo, feats):
+                cache[x.tobytes()] = target.residual(f)
+        return [cache[x.tobytes()] for x in xs]
+    return residuals
+
+
 def _forward_jacobian(residuals, spec: Spec, x: np.ndarray, known_columns: np.ndarray | None) -> np.ndarray:
     """Forward-difference Jacobian at ``x`` of ``residuals`` (a list of points -> their residuals,
     simulated together); the first ``known_columns.shape[1]`` columns are taken as given."""
@@ -111,10 +125,7 @@ def jacobian(replayer: Replayer, target: Target, spec: Spec, x: np.ndarray, r0: 
     """The Jacobian a fit of ``spec`` would use (forward differences, the same steps) at ``x`` on
     ``target``'s runs, whose residual there is ``r0``: for runs the fit did not see."""
     x = np.asarray(x, float)
-
-    def residuals(xs):
-        feats = simulate_features(replayer, target.runs, [spec.parts(p) for p in xs[1:]], workers)
-        return [r0] + [target.residual(f) for f in feats]
+    residuals = _cached_residuals(replayer, target, spec, workers, {x.tobytes(): r0})
     return _forward_jacobian(residuals, spec, x, known_columns)
 
 
@@ -126,15 +137,7 @@ def fit(replayer: Replayer, target: Target, spec: Spec, workers: int | None = 1,
     params = spec.params()
     lo = np.array([q.lo for _, q in params])
     hi = np.array([q.hi for _, q in params])
-    cache: dict[bytes, np.ndarray] = {}
-
-    def residuals(xs) -> list[np.ndarray]:
-        todo = [x for x in xs if x.tobytes() not in cache]
-        if todo:
-            feats = simulate_features(replayer, target.runs, [spec.parts(x) for x in todo], workers)
-            for x, f in zip(todo, feats):
-                cache[x.tobytes()] = target.residual(f)
-        return [cache[x.tobytes()] for x in xs]
+    residuals = _cached_residuals(replayer, target, spec, workers, {})
 
     def fun(x):
         return residuals([np.asarray(x, float)])[0]
