@@ -13,7 +13,8 @@
    Holm correction over the candidates, both the fit-run and the validation improvement over
    the baseline pass an F test, the validation gap shrinks by at least ``MIN_GAIN`` beyond the
    baseline's, and the fit-run gain beats what the candidate gains on model form alone
-   (:meth:`Diagnosis._model_form_gains`, :func:`model_form_bar`).  An effect whose fitted
+   (:meth:`Diagnosis._model_form_gains`, :func:`model_form_bar`), both gains taken with the
+   declared model form as a covariance (:class:`~.tolerance.Whitening`).  An effect whose fitted
    parameters sit at their null is never named.  Candidates whose validation fit cannot be
    told from the best-ranked one's (F test at ``AMBIGUITY_P``) are reported together as
    ambiguous, and the one of them with the fewest parameters is named
@@ -48,7 +49,16 @@ from hwm_sim.apps.diagnosis.effects.builtin import Recalibration
 from hwm_sim.apps.diagnosis.features import pooled_floor
 from hwm_sim.apps.diagnosis.fit import Fit, Spec, Target, evaluate, fit, jacobian, probe_start
 from hwm_sim.apps.diagnosis.replay import Replayer
-from hwm_sim.apps.diagnosis.tolerance import MEMBERS, SEED, Tolerance, ensemble, statistic
+from hwm_sim.apps.diagnosis.tolerance import (
+    MEMBERS,
+    SEED,
+    Tolerance,
+    Whitening,
+    ensemble,
+    linearised,
+    statistic,
+    whitening,
+)
 from hwm_sim.apps.errors import UsageError
 from hwm_sim.core.batch import run_batch
 
@@ -339,6 +349,7 @@ class Result:
     """Everything a report is built from."""
     split: Split
     tolerance: Tolerance
+    whitening: Whitening             # the model-form gate's metric on the fit runs
     map_target: Target
     nominal_map: np.ndarray
     final_map: np.ndarray
@@ -437,13 +448,14 @@ class Diagnosis:
         r_val = evaluate(self.replayer, self.t_val, f.parts)
         jac_val = self._validation_jacobian(f, r_val, ref_jac_val)
         chi2_v, chi2_v0 = float(r_val @ r_val), float(ref_val @ ref_val)
+        chi2_ref = self._generalised_chi2(ref_fit)
         own = [(q, v) for (e, q), v in zip(f.spec.params(), f.x) if e.id == effects[-1]]
         at_null = all(abs(v - q.null) <= AT_BOUND * (q.hi - q.lo) for q, v in own)
         return Candidate(effects, f, p_extra, r_val,
                          p_fit=_f_pvalue(ref_fit.chi2, f.chi2, p_extra, f.n - len(f.x)),
                          p_val=_f_pvalue(chi2_v0, chi2_v, p_extra, len(r_val)), val_gap=gap(r_val),
                          gain=1.0 - gap(r_val) / max(gap(ref_val), 1e-300), at_null=at_null,
-                         fit_gain=1.0 - math.sqrt(f.chi2 / max(ref_fit.chi2, 1e-300)),
+                         fit_gain=1.0 - math.sqrt(self._generalised_chi2(f) / max(chi2_ref, 1e-300)),
                          model_form_gains=self._model_form_gains(f, len(f.x) - len(own)),
                          cv_gap=self._cross_validated_gap(f, r_val, jac_val), jac_val=jac_val)
 
@@ -474,14 +486,34 @@ class Diagnosis:
         return gap(cross_validated_residual(np.vstack([f.jac, jac_val]), np.concatenate([f.residual, r_val]),
                                             run_of, bounds))
 
+    def _generalised_chi2(self, f: Fit) -> float:
+        """``f``'s fit-run chi-square under noise plus the declared model form as a covariance
+        (:class:`~.tolerance.Whitening`), its parameters refitted in that metric within their
+        ranges (linearised at its solution).  The fit itself weighs features independently."""
+        if not self._has_fit_jacobian(f) or f.residual is None:
+            return f.chi2
+        r = self.whiten(f.residual)
+        if not len(f.x):
+            return float(r @ r)
+        params = [q for _, q in f.spec.params()]
+        span = np.array([q.hi - q.lo for q in params])
+        lo, hi = (np.array([q.lo for q in params]) - f.x) / span, (np.array([q.hi for q in params]) - f.x) / span
+        jac = self.whiten(f.jac * span[None, :])
+        move = lsq_linear(jac, -r, bounds=(lo, hi)).x
+        return float(np.sum((r + jac @ move) ** 2))
+
     def _model_form_gains(self, f: Fit, n_ref: int) -> np.ndarray:
         """The fit-run gain the last effect of ``f`` achieves when the data are one
         tolerance-ensemble member (its deviation from the nominal replay plus a draw of the
         noise) instead of the rig's: the gap of the reference model (``f``'s first ``n_ref``
         parameters) against that of the whole, each a bounded linear least-squares fit through
-        ``f``'s Jacobian, parameters moving from their null within their range.  A wrong effect
-        soaks up a share of any model-form residual; the F tests, which take the residual
-        for independent noise, cannot tell that share from a real effect, this can."""
+        ``f``'s Jacobian, parameters moving from their null within their range, residual and
+        Jacobian whitened by the model-form covariance (as the data's gain,
+        :meth:`_generalised_chi2`).  A wrong effect soaks up a share of any model-form residual;
+        the F tests, which take the residual for independent noise, cannot tell that share
+        from a real effect, this can.  In the generalised metric a candidate whose signature is
+        what part tolerances move together gains little on members, and must gain as little
+        on the data; one across them is judged against noise and what the directions leave."""
         t = self.t_fit
         if not self._has_fit_jacobian(f) or n_ref >= len(f.x):
             return np.zeros(0)
@@ -489,12 +521,12 @@ class Diagnosis:
         span = np.array([q.hi - q.lo for q in params])
         lo = np.array([q.lo - q.null for q in params]) / span
         hi = np.array([q.hi - q.null for q in params]) / span
-        jac = f.jac * span[None, :]
+        jac = self.whiten(f.jac * span[None, :])
         dev = self.tolerance.matrix(t.keys)
         rng = np.random.default_rng(SEED)
         gains = []
         for d in dev:
-            r = (d + t.noise * rng.standard_normal(len(t.keys))) / t.sigma
+            r = self.whiten((d + t.noise * rng.standard_normal(len(t.keys))) / t.sigma)
             ref = lsq_linear(jac[:, :n_ref], -r, bounds=(lo[:n_ref], hi[:n_ref])) if n_ref else None
             chi2_ref = float(np.sum((r + jac[:, :n_ref] @ ref.x) ** 2)) if ref is not None else float(r @ r)
             whole = lsq_linear(jac, -r, bounds=(lo, hi))
@@ -558,6 +590,11 @@ class Diagnosis:
         self.t_test = Target(split.test, feats, noise, fit_features, tol)
         self.t_test_all = Target(split.test, feats, noise, None, tol)
         self.t_map = Target(loaded.runs, feats, loaded.sigma, None)
+        self.log(f"model-form covariance: replaying {len(split.fit)} fit runs with each elementary part tolerance")
+        linear = linearised(self.replayer, split.fit, self.mapper)
+        self.whiten = whitening(self.t_fit, linear)
+        self.log(f"  {linear.members} directions carry {100 * self.whiten.explained:.0f} % of the fit runs' "
+                 "model-form tolerance variance")
 
     def run(self) -> Result:
         """The whole diagnosis (see the module docstring)."""
@@ -693,7 +730,7 @@ class Diagnosis:
                           tol_recal, tol_after, stat_recal, stat_after, threshold, residual, rejected, gain,
                           refused)
         self.log(f"verdict: {status}: {reason}")
-        return Result(split, self.tolerance, self.t_map, nominal_map, final_map, t_test, self.t_test_all,
+        return Result(split, self.tolerance, self.whiten, self.t_map, nominal_map, final_map, t_test, self.t_test_all,
                       nominal_test, recal_test, final_test, nominal_all, final_all, recal_fit, final_fit,
                       *self.val_gaps, self.val_threshold, ranked,
                       second, verdict, {s.name: _bootstrap_gap(s.r_val) for s in ranked}, split.notes,

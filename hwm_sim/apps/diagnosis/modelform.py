@@ -46,6 +46,44 @@ TOLERANCE = Sizes("normal", point_m=0.002, law_rel=0.05, vreg_factor=(0.5, 3.0),
                   accel_tilt_rad=0.0, accel_corner_hz=0.0, loadcell_crosstalk=0.01, lvdt_tilt_rad=0.0)
 
 
+@dataclass(frozen=True)
+class Mechanical:
+    """One realisation of the mechanical differences, in the units :class:`Sizes` gives them."""
+    tub_m: np.ndarray              # (elements, 3) shift of every tub-side attachment point
+    cab_m: np.ndarray              # (elements, 3) shift of every cabinet-side attachment point
+    spring_k_rel: np.ndarray       # (springs,) relative change of each spring's k
+    damper_law_rel: np.ndarray     # (4, dampers) relative change of each damper's C0..C3
+    vreg_factor: np.ndarray        # (dampers,) factor on each damper's sign regularisation
+    inertia_products_rel: np.ndarray  # (3,) xy, xz, yz products, fraction of sqrt(I_i I_j)
+
+    @classmethod
+    def zero(cls, model) -> Mechanical:
+        e, dampers = len(model.kind), len(model.indices(DAMPER))
+        return cls(np.zeros((e, 3)), np.zeros((e, 3)), np.zeros(len(model.indices(SPRING))),
+                   np.zeros((4, dampers)), np.ones(dampers), np.zeros(3))
+
+    def apply(self, model):
+        out = model.copy()
+        out.tub_pts = out.tub_pts + self.tub_m
+        out.cab_pts = out.cab_pts + self.cab_m
+        springs, dampers = out.indices(SPRING), out.indices(DAMPER)
+        out.rows[springs, SPRING_K] *= 1.0 + self.spring_k_rel
+        for slot, rel in zip(_DAMPER_LAW, self.damper_law_rel):
+            out.rows[dampers, slot] *= 1.0 + rel
+        out.rows[dampers, DAMPER_SIGN_REG] *= self.vreg_factor
+        d = np.sqrt(np.diag(out.inertia))
+        products = self.inertia_products_rel * np.array([d[0] * d[1], d[0] * d[2], d[1] * d[2]])
+        inertia = out.inertia.copy()
+        for (i, j), v in zip(_PRODUCTS, products):
+            inertia[i, j] = inertia[j, i] = inertia[i, j] + v
+        out.inertia = inertia
+        return out
+
+
+_DAMPER_LAW = (DAMPER_C0, DAMPER_C1, DAMPER_C2, DAMPER_C3)
+_PRODUCTS = ((0, 1), (0, 2), (1, 2))
+
+
 class ModelForm(Effect):
     """One drawn realisation of model-form differences (no fitted parameters)."""
     params = ()
@@ -63,25 +101,18 @@ class ModelForm(Effect):
             return rng.uniform(-scale, scale, shape)
         return rng.normal(0.0, scale, shape)
 
-    def edit_model(self, model, p):
+    def mechanical(self, model) -> Mechanical:
         s, rng = self.sizes, self._rng(0)
-        out = model.copy()
-        e = len(out.kind)
-        out.tub_pts = out.tub_pts + self._draw(rng, s.point_m, (e, 3))
-        out.cab_pts = out.cab_pts + self._draw(rng, s.point_m, (e, 3))
-        springs, dampers = out.indices(SPRING), out.indices(DAMPER)
-        out.rows[springs, SPRING_K] *= 1.0 + self._draw(rng, s.law_rel, len(springs))
-        for slot in (DAMPER_C0, DAMPER_C1, DAMPER_C2, DAMPER_C3):
-            out.rows[dampers, slot] *= 1.0 + self._draw(rng, s.law_rel, len(dampers))
+        e, springs, dampers = len(model.kind), len(model.indices(SPRING)), len(model.indices(DAMPER))
+        tub, cab = self._draw(rng, s.point_m, (e, 3)), self._draw(rng, s.point_m, (e, 3))
+        k = self._draw(rng, s.law_rel, springs)
+        law = np.stack([self._draw(rng, s.law_rel, dampers) for _ in _DAMPER_LAW])
         lo, hi = s.vreg_factor
-        out.rows[dampers, DAMPER_SIGN_REG] *= np.exp(rng.uniform(np.log(lo), np.log(hi), len(dampers)))
-        d = np.sqrt(np.diag(out.inertia))
-        products = self._draw(rng, s.inertia_products_rel, 3) * np.array([d[0] * d[1], d[0] * d[2], d[1] * d[2]])
-        inertia = out.inertia.copy()
-        for (i, j), v in zip(((0, 1), (0, 2), (1, 2)), products):
-            inertia[i, j] = inertia[j, i] = inertia[i, j] + v
-        out.inertia = inertia
-        return out
+        vreg = np.exp(rng.uniform(np.log(lo), np.log(hi), dampers))
+        return Mechanical(tub, cab, k, law, vreg, self._draw(rng, s.inertia_products_rel, 3))
+
+    def edit_model(self, model, p):
+        return self.mechanical(model).apply(model)
 
     def sensor_transforms(self, p, rate_hz):
         s, rng = self.sizes, self._rng(1)
@@ -103,3 +134,45 @@ class ModelForm(Effect):
             return dataclasses.replace(rig, accel=accel, lvdt=rig.lvdt @ lvdt.T,
                                        loadcell={n: mixed[:, i] for i, n in enumerate(names)})
         return [apply]
+
+
+class Direction(Effect):
+    """One elementary mechanical difference at one standard deviation of its declared size, every
+    other difference nil: replayed, it is one column of the linearised model form."""
+    params = ()
+
+    def __init__(self, name: str, change: Mechanical):
+        self.id = f"model_form_direction_{name}"
+        self.change = change
+        self.meaning = f"model-form direction {name} (one declared standard deviation)"
+
+    def edit_model(self, model, p):
+        return self.change.apply(model)
+
+
+def directions(sizes: Sizes, model) -> list[Direction]:
+    """Every elementary mechanical difference of ``sizes`` (normal) as a :class:`Direction`: each
+    coordinate of each attachment point, each spring's k and damper's C0..C3, each product of
+    inertia.  The friction sign regularisation has none: its factor is log-uniform, not a
+    standard deviation, and it moves no feature (the dampers rarely slide below it)."""
+    zero = Mechanical.zero(model)
+    springs, dampers = model.indices(SPRING), model.indices(DAMPER)
+    out = []
+
+    def add(name, field_name, index, size):
+        value = getattr(zero, field_name).copy()
+        value[index] = size
+        out.append(Direction(name, dataclasses.replace(zero, **{field_name: value})))
+
+    for e, element in enumerate(model.element_names):
+        for c, axis in enumerate("xyz"):
+            add(f"{element}_tub_{axis}", "tub_m", (e, c), sizes.point_m)
+            add(f"{element}_cabinet_{axis}", "cab_m", (e, c), sizes.point_m)
+    for i, e in enumerate(springs):
+        add(f"{model.element_names[e]}_k", "spring_k_rel", i, sizes.law_rel)
+    for j in range(len(_DAMPER_LAW)):
+        for i, e in enumerate(dampers):
+            add(f"{model.element_names[e]}_C{j}", "damper_law_rel", (j, i), sizes.law_rel)
+    for i, (a, b) in enumerate(_PRODUCTS):
+        add(f"I_{'xyz'[a]}{'xyz'[b]}", "inertia_products_rel", i, sizes.inertia_products_rel)
+    return out

@@ -128,6 +128,14 @@ def build_report(res, loaded, effects: dict, dataset: str, config: str, calibrat
                                     "features and over each channel's; explained when at most the 95th percentile "
                                     "of the statistic over the ensemble members (deviation plus a noise draw, "
                                     "against the other members' tolerance)",
+            "covariance": {
+                "method": "the model-form gate's metric (candidates' fit_gain, model_form_gains): every elementary "
+                          "part tolerance (attachment coordinates, law parameters, inertia products) replayed at one "
+                          "standard deviation on the fit runs; C = noise^2 + what they leave of each feature's "
+                          "tolerance^2 + A A^T, residuals weighed by C^-1/2 (generalised least squares)",
+                "directions": res.whitening.directions,
+                "explained": res.whitening.explained,
+            },
         },
         "localization": nominal_entries[:LOCALIZATION_LISTED],
         "localization_total": len(nominal_entries),
@@ -253,7 +261,7 @@ def report_md(rep: dict, plots: list[str]) -> str:
     lines += ["", "## Candidates (fitted on the fit runs with the recalibration, scored on the validation runs, "
               "ranked by the cross-validated gap over every training run)", "",
               "| effect | cross-validated gap | validation tolerance gap (16-84 %) | gain over recalibration | "
-              "fit-run gain (model form alone: largest, bar) | p (Holm) | significant | params |",
+              "fit-run gain, generalised (model form alone: largest, bar) | p (Holm) | significant | params |",
               "|---|---:|---:|---:|---:|---:|---|---|"]
     for c in rep["candidates"]:
         lo, hi = c["heldout_gap_band"]

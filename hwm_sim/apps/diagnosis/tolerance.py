@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hwm_sim.apps.diagnosis.modelform import TOLERANCE, ModelForm, Sizes
+from hwm_sim.apps.diagnosis.modelform import TOLERANCE, ModelForm, Sizes, directions
 
 MEMBERS = 24
 QUANTILE = 95.0
@@ -40,9 +40,24 @@ def statistic(target, r: np.ndarray) -> float:
 
 
 @dataclass
-class Tolerance:
-    """Deviations (member - nominal) of every feature: key (run, regime, channel, feature) -> (K,)."""
+class Deviations:
+    """Deviations (perturbed - nominal replay) of every feature: key (run, regime, channel,
+    feature) -> (K,), one per perturbed model."""
     deviations: dict
+
+    def matrix(self, keys) -> np.ndarray:
+        """(members, len(keys)) deviations of ``keys`` (zeros for a key the ensemble lacks)."""
+        zeros = np.zeros(self.members)
+        return np.stack([self.deviations.get(k, zeros) for k in keys], axis=1)
+
+    @property
+    def members(self) -> int:
+        return len(next(iter(self.deviations.values()))) if self.deviations else 0
+
+
+@dataclass
+class Tolerance(Deviations):
+    """The ensemble's deviations and the sizes they were drawn at."""
     sizes: Sizes
 
     def sigma(self) -> dict:
@@ -64,14 +79,21 @@ class Tolerance:
             stats.append(statistic(target, r))
         return float(np.percentile(stats, QUANTILE))
 
-    def matrix(self, keys) -> np.ndarray:
-        """(members, len(keys)) deviations of ``keys`` (zeros for a key the ensemble lacks)."""
-        zeros = np.zeros(self.members)
-        return np.stack([self.deviations.get(k, zeros) for k in keys], axis=1)
 
-    @property
-    def members(self) -> int:
-        return len(next(iter(self.deviations.values()))) if self.deviations else 0
+def _replayed(replayer, runs, mapper, perturbations, parts=()) -> dict:
+    """Feature deviations from the replay of the model of ``parts`` (default: the nominal one) of
+    each perturbation applied after the first part (the recalibration, when it leads), on every
+    run: key -> (perturbations,), NaN where a perturbed replay lost the feature."""
+    parts = list(parts)
+    nominal = {r.run_id: replayer.features(r, parts) for r in runs}
+
+    def perturbed(effect):
+        variant = [*parts[:1], (effect, {}), *parts[1:]]
+        return {r.run_id: replayer.features(r, variant) for r in runs}
+
+    feats = mapper(perturbed, list(perturbations))
+    return {(run_id, *key): np.array([f[run_id].get(key, math.nan) for f in feats]) - v
+            for run_id, base in nominal.items() for key, v in base.items()}
 
 
 def ensemble(replayer, runs, mapper, members: int = MEMBERS, sizes: Sizes = TOLERANCE, parts=()) -> Tolerance:
@@ -79,20 +101,56 @@ def ensemble(replayer, runs, mapper, members: int = MEMBERS, sizes: Sizes = TOLE
     on every run (``mapper`` runs them in parallel).  A member's differences are drawn for the
     nominal elements and applied after the first part (the recalibration, when it leads), so
     every model perturbed shares the members' draws."""
-    parts = list(parts)
-    nominal = {r.run_id: replayer.features(r, parts) for r in runs}
-
-    def member(i):
-        perturbed = [*parts[:1], (ModelForm(sizes, [SEED, i], label="tolerance"), {}), *parts[1:]]
-        return {r.run_id: replayer.features(r, perturbed) for r in runs}
-
-    feats = mapper(member, list(range(members)))
+    raw = _replayed(replayer, runs, mapper,
+                    [ModelForm(sizes, [SEED, i], label="tolerance") for i in range(members)], parts)
     deviations = {}
-    for run_id, base in nominal.items():
-        for key, v in base.items():
-            vals = [f[run_id].get(key, math.nan) for f in feats]
-            d = np.array(vals) - v
-            # a member whose replay lost the feature says nothing about its spread
-            d = d[np.isfinite(d)]
-            deviations[(run_id, *key)] = np.resize(d, members) if len(d) else np.zeros(members)
+    for key, d in raw.items():
+        # a member whose replay lost the feature says nothing about its spread
+        d = d[np.isfinite(d)]
+        deviations[key] = np.resize(d, members) if len(d) else np.zeros(members)
     return Tolerance(deviations, sizes)
+
+
+def linearised(replayer, runs, mapper, sizes: Sizes = TOLERANCE) -> Deviations:
+    """The declared mechanical model form, linearised: the feature deviation of every
+    :func:`~.modelform.directions` (one elementary difference at one standard deviation) from
+    the nominal replay, on every run (a lost feature counts as no deviation)."""
+    model = replayer.simulated(runs[0], [])[0]
+    raw = _replayed(replayer, runs, mapper, directions(sizes, model))
+    return Deviations({key: np.where(np.isfinite(d), d, 0.0) for key, d in raw.items()})
+
+
+@dataclass
+class Whitening:
+    """The declared model form as a covariance of a target's features, C = D + A A^T (A: the
+    linearised directions' deviations, D: the noise and what the directions leave of each
+    feature's ensemble tolerance), as a map of residuals in tolerance units whose squared
+    norm is the generalised chi-square r^T C^-1 r.  A residual along what part tolerances
+    move together (a few millimetres at every attachment point) then weighs little, one across
+    them fully, however large the model form is feature by feature."""
+    scale: np.ndarray      # (N,) tolerance units -> units of sqrt(D)
+    basis: np.ndarray      # (N, M) orthonormal left singular vectors of A / sqrt(D)
+    factor: np.ndarray     # (M,) 1 / sqrt(1 + s^2) - 1 of its singular values s
+    explained: float       # share of the ensemble's tolerance variance the directions carry
+
+    @property
+    def directions(self) -> int:
+        return self.basis.shape[1]
+
+    def __call__(self, v: np.ndarray) -> np.ndarray:
+        """``v`` (N,) or (N, k), tolerance units, whitened."""
+        v = v * (self.scale if v.ndim == 1 else self.scale[:, None])
+        coef = self.basis.T @ v
+        return v + self.basis @ (self.factor * coef if v.ndim == 1 else self.factor[:, None] * coef)
+
+
+def whitening(target, linear: Deviations) -> Whitening:
+    """The :class:`Whitening` of ``target`` (noise and ensemble tolerance in ``target.sigma``)
+    by the linearised model form ``linear``."""
+    a = linear.matrix(target.keys).T
+    tol2 = target.sigma ** 2 - target.noise ** 2
+    carried = np.sum(a * a, axis=1)
+    d = np.sqrt(target.noise ** 2 + np.maximum(tol2 - carried, 0.0))
+    basis, s, _ = np.linalg.svd(a / d[:, None], full_matrices=False)
+    explained = float(np.sum(np.minimum(carried, tol2)) / max(float(np.sum(tol2)), 1e-300))
+    return Whitening(target.sigma / d, basis, 1.0 / np.sqrt(1.0 + s * s) - 1.0, explained)
