@@ -155,3 +155,47 @@ def test_a_variant_without_a_rest_pose_is_a_large_gap_not_a_stopped_diagnosis():
 
     run = SimpleNamespace(run_id="r1", cfg=load_config())
     assert Replayer().features(run, [(NoRestPose(), {})]) == {}
+
+
+def test_a_variant_another_thread_is_simulating_is_waited_for_not_simulated_twice():
+    import threading
+    import time
+    from types import SimpleNamespace
+
+    from hwm_sim.apps.diagnosis.replay import Replayer
+
+    class Slow(Replayer):
+        calls = 0
+
+        def _simulate(self, run, parts):
+            type(self).calls += 1
+            time.sleep(0.2)
+            if parts and parts[0][0].id == "fails":
+                raise RuntimeError("no rest pose")
+            return ("model", run.run_id, True)
+
+    rep, run = Slow(), SimpleNamespace(run_id="r1")
+    fails = [(SimpleNamespace(id="fails", params=()), {})]
+    got, errors = [], []
+
+    def ask(parts):
+        try:
+            got.append(rep._simulated(run, parts))
+        except RuntimeError as exc:
+            errors.append(str(exc))
+
+    threads = [threading.Thread(target=ask, args=([],)) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert Slow.calls == 1 and rep.simulations == 1 and got == [("model", "r1", True)] * 4
+    # a failure reaches every thread that waited for it and is not cached
+    threads = [threading.Thread(target=ask, args=(fails,)) for _ in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert Slow.calls == 2 and errors == ["no rest pose"] * 3 and rep.simulations == 1
+    ask(fails)
+    assert Slow.calls == 3

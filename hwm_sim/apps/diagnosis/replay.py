@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import threading
 from collections import OrderedDict
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -36,12 +37,21 @@ def sensor_key(cfg, parts) -> str:
     return repr([e.sensor_overrides(cfg, p) for e, p in parts])
 
 
+@dataclass
+class _Pending:
+    """A simulation under way in one thread, that others asking for the same variant wait for."""
+    done: threading.Event = field(default_factory=threading.Event)
+    result: tuple | None = None
+    error: BaseException | None = None
+
+
 class Replayer:
     def __init__(self, model_name: str | None = None):
         self.model_name = model_name
         self._cache: OrderedDict = OrderedDict()
         self._lock = threading.Lock()
         self._raw: OrderedDict = OrderedDict()
+        self._pending: dict = {}
         self.simulations = 0
 
     def __getstate__(self):
@@ -61,23 +71,47 @@ class Replayer:
 
     def _simulated(self, run: Run, parts) -> tuple[Model, TruthSamples, bool]:
         """:meth:`simulated` and whether the truth stayed finite (checked once per simulation, not
-        at every evaluation of its readings)."""
+        at every evaluation of its readings).  A variant another thread is simulating is waited
+        for, not simulated twice."""
         key = (run.run_id, model_key(parts))
         with self._lock:
             if key in self._cache:
                 self._cache.move_to_end(key)
                 return self._cache[key]
+            pending = self._pending.get(key)
+            if pending is None:
+                self._pending[key] = pending = _Pending()
+                owner = True
+            else:
+                owner = False
+        if not owner:
+            pending.done.wait()
+            if pending.error is not None:
+                raise pending.error
+            assert pending.result is not None
+            return pending.result
+        try:
+            pending.result = self._simulate(run, parts)
+        except BaseException as exc:
+            pending.error = exc
+            raise
+        finally:
+            with self._lock:
+                del self._pending[key]
+                if pending.result is not None:
+                    self.simulations += 1
+                    self._cache[key] = pending.result
+                    while len(self._cache) > CACHE_RUNS:
+                        self._cache.popitem(last=False)
+            pending.done.set()
+        return pending.result
+
+    def _simulate(self, run: Run, parts) -> tuple[Model, TruthSamples, bool]:
         plan = self.plan(run, build_variant(run.cfg, parts, self.model_name))
         assembled = assemble_run(run.cfg, plan)
         truth = assembled.simulator.run(run.duration_s, chunk_s=1e9)
         finite = bool(np.all(np.isfinite(truth.pos)) and np.all(np.isfinite(truth.element_force)))
-        result = assembled.model, truth, finite
-        with self._lock:
-            self.simulations += 1
-            self._cache[key] = result
-            while len(self._cache) > CACHE_RUNS:
-                self._cache.popitem(last=False)
-        return result
+        return assembled.model, truth, finite
 
     def truth(self, run: Run, parts) -> TruthSamples:
         return self.simulated(run, parts)[1]
