@@ -490,10 +490,10 @@ class Diagnosis:
         """``f``'s fit-run chi-square under noise plus the declared model form as a covariance
         (:class:`~.tolerance.Whitening`), its parameters refitted in that metric within their
         ranges (linearised at its solution).  The fit itself weighs features independently."""
-        if not self._has_fit_jacobian(f) or f.residual is None:
+        if f.residual is None or len(f.residual) != len(self.t_fit.keys):
             return f.chi2
         r = self.whiten(f.residual)
-        if not len(f.x):
+        if not len(f.x) or not self._has_fit_jacobian(f):
             return float(r @ r)
         params = [q for _, q in f.spec.params()]
         span = np.array([q.hi - q.lo for q in params])

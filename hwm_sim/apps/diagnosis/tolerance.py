@@ -13,6 +13,11 @@ The test for "explained" is :func:`statistic` (the largest RMS of the residual o
 features and over each channel's), calibrated on the ensemble itself: its 95th percentile
 over members, each member's deviation plus a draw of the noise taken in units of the noise
 and the other members' tolerance (leave-one-out).
+
+Feature by feature, the tolerance cannot say which features model form moves together.  The
+model-form gate therefore also uses its linear structure (:func:`linearised`,
+:class:`Whitening`): every elementary part tolerance replayed alone gives a covariance under
+which a residual along what part tolerances move together weighs little.
 """
 from __future__ import annotations
 
