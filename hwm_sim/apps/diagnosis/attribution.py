@@ -387,6 +387,14 @@ def model_form_bar(gains: np.ndarray, contenders: int) -> float:
     return max(float(np.max(gains)), float(np.mean(gains) + z * np.std(gains, ddof=1 if len(gains) > 1 else 0)))
 
 
+def _scaled_moves(spec: Spec, origin: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(range, lower, upper) of every fitted parameter's move from ``origin`` within its bounds,
+    the move in units of its range: what the bounded linear fits work in."""
+    lo, hi = spec.bounds()
+    span = hi - lo
+    return span, (lo - origin) / span, (hi - origin) / span
+
+
 def _quiet(msg: str) -> None:
     """The log of a copy shipped to a remote worker: its messages have nowhere to go."""
 
@@ -480,11 +488,10 @@ class Diagnosis:
         validation Jacobian."""
         if jac_val is None:
             return gap(r_val)
-        params = [q for _, q in f.spec.params()]
-        bounds = (np.array([q.lo for q in params]) - f.x, np.array([q.hi for q in params]) - f.x)
+        lo, hi = f.spec.bounds()
         run_of = [k[0] for k in self.t_fit.keys] + [k[0] for k in self.t_val.keys]
         return gap(cross_validated_residual(np.vstack([f.jac, jac_val]), np.concatenate([f.residual, r_val]),
-                                            run_of, bounds))
+                                            run_of, (lo - f.x, hi - f.x)))
 
     def _generalised_chi2(self, f: Fit) -> float:
         """``f``'s fit-run chi-square under noise plus the declared model form as a covariance
@@ -495,9 +502,7 @@ class Diagnosis:
         r = self.whiten(f.residual)
         if not len(f.x) or not self._has_fit_jacobian(f):
             return float(r @ r)
-        params = [q for _, q in f.spec.params()]
-        span = np.array([q.hi - q.lo for q in params])
-        lo, hi = (np.array([q.lo for q in params]) - f.x) / span, (np.array([q.hi for q in params]) - f.x) / span
+        span, lo, hi = _scaled_moves(f.spec, f.x)
         jac = self.whiten(f.jac * span[None, :])
         move = lsq_linear(jac, -r, bounds=(lo, hi)).x
         return float(np.sum((r + jac @ move) ** 2))
@@ -517,10 +522,7 @@ class Diagnosis:
         t = self.t_fit
         if not self._has_fit_jacobian(f) or n_ref >= len(f.x):
             return np.zeros(0)
-        params = [q for _, q in f.spec.params()]
-        span = np.array([q.hi - q.lo for q in params])
-        lo = np.array([q.lo - q.null for q in params]) / span
-        hi = np.array([q.hi - q.null for q in params]) / span
+        span, lo, hi = _scaled_moves(f.spec, np.array([q.null for _, q in f.spec.params()]))
         jac = self.whiten(f.jac * span[None, :])
         dev = self.tolerance.matrix(t.keys)
         rng = np.random.default_rng(SEED)

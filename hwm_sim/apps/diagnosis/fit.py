@@ -37,6 +37,11 @@ class Spec:
     def x0(self) -> np.ndarray:
         return np.array([self.start[e.id][q.name] for e, q in self.params()], float)
 
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) bound of every fitted parameter."""
+        params = self.params()
+        return np.array([q.lo for _, q in params]), np.array([q.hi for _, q in params])
+
 
 @dataclass
 class Fit:
@@ -134,9 +139,7 @@ def fit(replayer: Replayer, target: Target, spec: Spec, workers: int | None = 1,
     """``known_columns`` (n, k): Jacobian columns of the first k parameters, reused instead of
     re-simulated (the baseline's, when a candidate is fitted on top of a fitted baseline: its
     columns barely change, and the candidate's own columns carry the new information)."""
-    params = spec.params()
-    lo = np.array([q.lo for _, q in params])
-    hi = np.array([q.hi for _, q in params])
+    lo, hi = spec.bounds()
     residuals = _cached_residuals(replayer, target, spec, workers, {})
 
     def fun(x):

@@ -79,11 +79,9 @@ class Replayer:
                 self._cache.move_to_end(key)
                 return self._cache[key]
             pending = self._pending.get(key)
+            owner = pending is None
             if pending is None:
                 self._pending[key] = pending = _Pending()
-                owner = True
-            else:
-                owner = False
         if not owner:
             pending.done.wait()
             if pending.error is not None:
