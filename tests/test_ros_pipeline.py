@@ -17,6 +17,7 @@ from hwm_bridge.bringup import missing_tail, stream_topics
 from hwm_bridge.scene_publisher import MARKER_RATE_HZ
 from hwm_msgs_py.bundle import RIG_BUNDLE, TRUTH_BUNDLE
 from hwm_msgs_py.convert import stamps_ns
+from hwm_msgs_py.live import stamp_offset
 from hwm_msgs_py.rig_reader import list_topics, read_rig_bag, read_topics
 from hwm_msgs_py.topics import RIG_LVDT, RUN_INFO, TF_STATIC, TUB_POSE
 from hwm_sim.core.config import load_config
@@ -25,6 +26,7 @@ from hwm_sim.core.pipeline import offline_run, profile_from_args
 DOMAIN = 61
 DURATION = 3.0
 EPOCH = time.time_ns()      # the run's start_time_ns, given to sim_node and sensor_bridge alike
+UNSTAMPED_SLACK_NS = 1_000_000_000   # 1 s of sim time: a third of a second of wall time at rate 3
 
 
 @pytest.fixture(scope="module")
@@ -224,4 +226,10 @@ def test_record_play_record_gives_the_same_messages(live_bag, tmp_path):
     assert replayed <= set(b)
     for topic in sorted(replayed):
         assert b[topic].raw == a[topic].raw, topic
-        np.testing.assert_array_equal(b[topic].log_ns, a[topic].log_ns, err_msg=topic)
+        if stamp_offset(a[topic].msgtype) is not None:
+            np.testing.assert_array_equal(b[topic].log_ns, a[topic].log_ns, err_msg=topic)
+        else:
+            # no stamp (/robot_description): logged at the recorder's sim clock when taken, which runs
+            # up to a few of the player's ticks past the message's own time
+            late = np.asarray(b[topic].log_ns, dtype=np.int64) - np.asarray(a[topic].log_ns, dtype=np.int64)
+            assert np.all((late >= 0) & (late <= UNSTAMPED_SLACK_NS)), (topic, late)
