@@ -36,6 +36,7 @@
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-mcap-ros2-support-pip</exec_depend>
+  <exec_depend>python3-threadpoolctl-pip</exec_depend>
   <!-- `hwm export --format parquet` only -->
   <exec_depend>python3-pyarrow-pip</exec_depend>
 

@@ -13,3 +13,6 @@ python3-mcap-ros2-support-pip:
 python3-pyarrow-pip:
   debian: {pip: {packages: [pyarrow]}}
   ubuntu: {pip: {packages: [pyarrow]}}
+python3-threadpoolctl-pip:
+  debian: {pip: {packages: [threadpoolctl]}}
+  ubuntu: {pip: {packages: [threadpoolctl]}}

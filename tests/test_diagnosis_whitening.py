@@ -7,8 +7,10 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from scipy.optimize import lsq_linear
 
 from hwm_sim.apps.diagnosis.attribution import Diagnosis
+from hwm_sim.apps.diagnosis.bounded_lsq import BoundedLsq
 from hwm_sim.apps.diagnosis.effects import Param
 from hwm_sim.apps.diagnosis.fit import Fit, Spec
 from hwm_sim.apps.diagnosis.modelform import TOLERANCE, directions
@@ -102,3 +104,17 @@ def test_a_candidate_along_a_part_tolerance_gains_on_model_form_only_as_far_as_t
     gls_along, gls_across = (np.median(d._model_form_gains(f, 0)) for f in (along, other))
     assert plain_along > 0.2 and gls_along < 0.5 * plain_along
     assert gls_across < 0.2 and plain_across < 0.2
+
+
+def test_a_bounded_fit_in_the_jacobians_qr_space_is_the_bounded_fit_of_the_tall_problem():
+    rng = np.random.default_rng(11)
+    jac = rng.normal(size=(400, 6))
+    jac[:, 5] = jac[:, 4] + 1e-9 * rng.normal(size=400)      # nearly dependent columns, as effects can be
+    lower, upper = np.full(6, -0.3), np.full(6, 0.2)
+    solver = BoundedLsq(jac, lower, upper)
+    for _ in range(5):
+        r = jac @ rng.normal(0.0, 0.5, 6) + rng.normal(0.0, 0.1, 400)
+        tall = lsq_linear(jac, -r, bounds=(lower, upper))
+        assert np.any(np.isclose(solver.move(r), lower) | np.isclose(solver.move(r), upper))   # a bound is active
+        assert solver.chi2(r) == pytest.approx(2.0 * tall.cost, rel=1e-9)
+    assert BoundedLsq(jac[:, :0], lower[:0], upper[:0]).chi2(r) == pytest.approx(float(r @ r))

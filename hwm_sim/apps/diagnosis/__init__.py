@@ -45,6 +45,8 @@ def diagnose(dataset, out, config=None, jobs: int | None = None, effects=None, h
 
     ``shown_dataset`` is the data set as the report names it, for one read from a staging folder
     that is renamed afterwards (default: ``dataset``)."""
+    from threadpoolctl import threadpool_limits
+
     from hwm_sim.apps.diagnosis.attribution import Diagnosis
     from hwm_sim.apps.diagnosis.calibrated import write_calibrated
     from hwm_sim.apps.diagnosis.effects import load_effects
@@ -62,7 +64,10 @@ def diagnose(dataset, out, config=None, jobs: int | None = None, effects=None, h
     client = dask_client(scheduler) if scheduler else None
     try:
         mapper = (lambda fn, jobs_: client.gather(client.map(fn, list(jobs_), pure=False))) if client else None
-        res = Diagnosis(loaded, cfg, library, effects, heldout, workers=jobs, mapper=mapper, log=log).run()
+        # the diagnosis runs its simulations and fits in parallel (threads, benchmark processes):
+        # BLAS threads on top of them oversubscribe the cores, a tall QR 5-30 times slower
+        with threadpool_limits(1, user_api="blas"):
+            res = Diagnosis(loaded, cfg, library, effects, heldout, workers=jobs, mapper=mapper, log=log).run()
     finally:
         if client is not None:
             client.close()

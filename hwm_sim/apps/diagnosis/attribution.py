@@ -40,10 +40,10 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import lsq_linear
 from scipy.stats import f as f_dist
 from scipy.stats import norm
 
+from hwm_sim.apps.diagnosis.bounded_lsq import BoundedLsq
 from hwm_sim.apps.diagnosis.effects import EffectError
 from hwm_sim.apps.diagnosis.effects.builtin import Recalibration
 from hwm_sim.apps.diagnosis.features import pooled_floor
@@ -153,7 +153,7 @@ def _leave_one_run_out(jac: np.ndarray, residual: np.ndarray, run_of,
         else:
             lower, upper = bounds
             span = np.maximum(upper - lower, 1e-300)
-            move = lsq_linear(jac[keep] * span, -residual[keep], bounds=(lower / span, upper / span)).x * span
+            move = BoundedLsq(jac[keep] * span, lower / span, upper / span).move(residual[keep]) * span
         out.append((~keep, move))
     return out
 
@@ -503,9 +503,7 @@ class Diagnosis:
         if not len(f.x) or not self._has_fit_jacobian(f):
             return float(r @ r)
         span, lo, hi = _scaled_moves(f.spec, f.x)
-        jac = self.whiten(f.jac * span[None, :])
-        move = lsq_linear(jac, -r, bounds=(lo, hi)).x
-        return float(np.sum((r + jac @ move) ** 2))
+        return BoundedLsq(self.whiten(f.jac * span[None, :]), lo, hi).chi2(r)
 
     def _model_form_gains(self, f: Fit, n_ref: int) -> np.ndarray:
         """The fit-run gain the last effect of ``f`` achieves when the data are one
@@ -524,16 +522,13 @@ class Diagnosis:
             return np.zeros(0)
         span, lo, hi = _scaled_moves(f.spec, np.array([q.null for _, q in f.spec.params()]))
         jac = self.whiten(f.jac * span[None, :])
+        ref, whole = BoundedLsq(jac[:, :n_ref], lo[:n_ref], hi[:n_ref]), BoundedLsq(jac, lo, hi)
         dev = self.tolerance.matrix(t.keys)
         rng = np.random.default_rng(SEED)
         gains = []
         for d in dev:
             r = self.whiten((d + t.noise * rng.standard_normal(len(t.keys))) / t.sigma)
-            ref = lsq_linear(jac[:, :n_ref], -r, bounds=(lo[:n_ref], hi[:n_ref])) if n_ref else None
-            chi2_ref = float(np.sum((r + jac[:, :n_ref] @ ref.x) ** 2)) if ref is not None else float(r @ r)
-            whole = lsq_linear(jac, -r, bounds=(lo, hi))
-            chi2 = float(np.sum((r + jac @ whole.x) ** 2))
-            gains.append(1.0 - math.sqrt(chi2 / max(chi2_ref, 1e-300)))
+            gains.append(1.0 - math.sqrt(whole.chi2(r) / max(ref.chi2(r), 1e-300)))
         return np.array(gains)
 
     @staticmethod
