@@ -1,11 +1,11 @@
 """Bounded linear least squares through one Jacobian for many residuals.
 
-The diagnosis solves min ||r + J x||^2 within bounds on x many times with the same J
-(a tolerance member after another, a run left out after another) and J tall (thousands of
-features, tens of parameters).  Since ||r + J x||^2 = ||r_out||^2 + ||Q^T r + R x||^2, with
+The diagnosis solves min ||r + J x||^2 within bounds on x for J tall (thousands of features,
+tens of parameters), often many times with the same J (one tolerance member after another).
+Since ||r + J x||^2 = ||r_out||^2 + ||Q^T r + R x||^2, with
 J = Q R its thin QR and r_out the part of r outside J's columns, each solve runs in the
 parameters' space once J is factored: the same minimiser, without a factorisation of the
-tall matrix per solve (which took a sixth of a diagnosis's CPU time).
+tall matrix per solve (57 of a 6 x 15 s diagnosis's 242 CPU s in a profile had gone to those).
 """
 from __future__ import annotations
 
