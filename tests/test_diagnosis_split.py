@@ -22,6 +22,7 @@ def _runs(n):
 def test_default_split_sizes_and_no_test_run_in_any_choice(n, fit, validation, test):
     s = default_split(_runs(n))
     assert (len(s.fit), len(s.validation), len(s.test)) == (fit, validation, test)
+    assert s.cross_validates == (n > 2)        # two runs: the one training run fits and validates
     chosen = {r.run_id for r in s.fit + s.validation}
     assert not chosen & {r.run_id for r in s.test}
     assert {r.run_id for r in s.train} | {r.run_id for r in s.test} == {f"r{i}" for i in range(n)}

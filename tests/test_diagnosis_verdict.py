@@ -234,9 +234,9 @@ def test_candidates_are_ranked_on_every_training_run_each_predicted_by_the_other
         others = [h for h in "abc" if h != g]
         xg = np.linalg.lstsq(np.vstack([jac_run] * 2), np.r_[y[others[0]], y[others[1]]], rcond=None)[0]
         exact.append(jac_run @ xg - y[g])
-    d.cross_validates = True
+    d.split = SimpleNamespace(cross_validates=True)
     assert d._cross_validated_gap(f, r_val, jac_run) == pytest.approx(attribution.gap(np.concatenate(exact)))
     # no separate validation run: no validation Jacobian, and the validation gap ranks
-    d.cross_validates = False
+    d.split = SimpleNamespace(cross_validates=False)
     assert d._validation_jacobian(f, r_val, None) is None
     assert d._cross_validated_gap(f, r_val, None) == attribution.gap(r_val)

@@ -96,6 +96,13 @@ class Split:
     def train(self) -> list:
         return self.fit + [r for r in self.validation if r not in self.fit]
 
+    @property
+    def cross_validates(self) -> bool:
+        """The validation runs are runs the parameters are not fitted on (not so with one
+        training run, which is both)."""
+        val_ids = {r.run_id for r in self.validation}
+        return bool(val_ids) and not val_ids & {r.run_id for r in self.fit}
+
 
 def _every_third(runs) -> tuple[list, list]:
     """(others, every third run from the second on) in the order of speed, unbalance z, run_id:
@@ -434,8 +441,6 @@ class Diagnosis:
         self.mapper = mapper or (lambda fn, jobs: run_batch(fn, jobs, workers))
         self.log = log or (lambda msg: None)
         self.split = default_split(loaded.runs, heldout)
-        val_ids = {r.run_id for r in self.split.validation}
-        self.cross_validates = bool(val_ids) and not val_ids & {r.run_id for r in self.split.fit}
         self.recal = Recalibration()
         self.replayer = Replayer(cfg.simulation.model)
 
@@ -471,7 +476,7 @@ class Diagnosis:
         """``f``'s Jacobian on the validation runs at its solution, the first columns ``known``
         (its reference's, as the screening fits reuse them): what cross-validation needs of
         runs the fit did not see.  None when there is no separate validation run or no fit Jacobian."""
-        if not self.cross_validates or not self._has_fit_jacobian(f):
+        if not self.split.cross_validates or not self._has_fit_jacobian(f):
             return None
         return jacobian(self.replayer, self.t_val, f.spec, f.x, r_val, known)
 
