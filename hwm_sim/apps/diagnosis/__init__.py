@@ -65,7 +65,7 @@ def diagnose(dataset, out, config=None, jobs: int | None = None, effects=None, h
     try:
         mapper = (lambda fn, jobs_: client.gather(client.map(fn, list(jobs_), pure=False))) if client else None
         # the diagnosis runs its simulations and fits in parallel (threads, benchmark processes):
-        # BLAS threads on top of them oversubscribe the cores, a tall QR 5-30 times slower
+        # BLAS threads on top of them oversubscribe the cores (a tall SVD ran 5-70 times slower)
         with threadpool_limits(1, user_api="blas"):
             res = Diagnosis(loaded, cfg, library, effects, heldout, workers=jobs, mapper=mapper, log=log).run()
     finally:
