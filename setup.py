@@ -47,7 +47,7 @@ setup(
         "mcap-ros2-support>=0.5",
         "tqdm>=4.60",
         "pandas>=2.0",
-        "threadpoolctl>=3.5",   # finds the OpenBLAS numpy and scipy wheels bundle
+        "threadpoolctl>=3.5",   # 3.5 is the first to find the scipy-openblas that numpy and scipy wheels bundle
         *ROS_DEPS,
     ],
     extras_require={
