@@ -23,6 +23,7 @@
     command_timeout_s: 0.5
     stability_rate_hz: 10.0
     wait_for_subscribers: 0
+    wait_for_controller: false
     wait_timeout_s: 10.0
 
 /**/sensor_bridge:
@@ -45,6 +46,8 @@
     use_sim_time: true
     controller: passive
     tick_rate_hz: 100.0
+    wait_for_subscribers: 0
+    wait_timeout_s: 10.0
 
 /**/recorder:
   ros__parameters:

@@ -3,8 +3,10 @@
 By default the four nodes share one process and one SingleThreadedExecutor (rclpy's form
 of composition); ``--processes`` starts each as its own process (``python -m
 hwm_bridge.<node>``), as ``ros2 launch`` would.  Either way sim_node and the bridge hold
-their first sample back until the recorder and the other consumers have subscribed, the
-run ends at ``--duration`` simulated seconds, the recorder gets the last messages and closes
+their first sample back until the recorder and the other consumers have subscribed,
+sim_node also until the controller is up and the controller its first command until
+sim_node and the recorder listen (so the bag has the loop closed from t = 0), the run
+ends at ``--duration`` simulated seconds, the recorder gets the last messages and closes
 the bag, and a summary follows: bag path, per-topic counts, peak tub displacement (LVDT),
 minimum cabinet stability margins.
 
@@ -75,13 +77,14 @@ def _plan(args) -> dict:
     if args.model:
         common["model"] = args.model
     sim = {**common, "speed_rpm": float(speed), "programme_file": program, "duration_s": float(duration),
-           "real_time_factor": float(args.real_time_factor), "wait_for_subscribers": 2}
+           "real_time_factor": float(args.real_time_factor), "wait_for_subscribers": 2, "wait_for_controller": True}
     bridge = {**common, "speed_setpoint_rpm": float(setpoint), "run_id": args.run_id or out.name,
               "wait_for_subscribers": 2}
     if args.seed is not None:
         bridge["seed"] = int(args.seed)
     return {"duration": duration, "out": out, "cfg": cfg, "params": {
-        "sim_node": sim, "sensor_bridge": bridge, "control_node": {"controller": args.controller},
+        "sim_node": sim, "sensor_bridge": bridge, "control_node": {"controller": args.controller,
+                                                                  "wait_for_subscribers": 2},
         "recorder": {"bag_path": str(out), "config_file": common["config_file"], "compress": args.compress == "zstd"},
     }}
 

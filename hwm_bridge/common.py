@@ -183,20 +183,26 @@ class Outbox:
         return True
 
 
-def subscribers_ready(node: Node, counts: dict[str, int], count: int, clock: Clock, since_ns: int, timeout_s: float,
-                      action: str, reached: str | None = None) -> bool:
-    """True once every topic of ``counts`` (topic -> subscribers) has ``count`` subscribers (logging
-    ``reached``, if given), or once ``timeout_s`` has passed since ``since_ns`` on ``clock`` -- then
-    with a warning naming the topics still short of them."""
+def short_of(counts: dict[str, int], count: int, what: str = "subscribers") -> list[str]:
+    """``["<count> <what> on <topics>"]`` for the topics of ``counts`` (topic -> endpoints) that
+    have fewer than ``count`` endpoints; empty when none has."""
     short = [t for t, n in counts.items() if n < count]
-    if not short:
+    return [f"{count} {what} on {', '.join(short)}"] if short else []
+
+
+def endpoints_ready(node: Node, missing: list[str], clock: Clock, since_ns: int, timeout_s: float, action: str,
+                    reached: str | None = None) -> bool:
+    """True once nothing is ``missing`` (each entry from :func:`short_of`; logging ``reached``, if
+    given), or once ``timeout_s`` has passed since ``since_ns`` on ``clock`` -- then with a warning
+    naming what is still missing."""
+    if not missing:
         if reached:
             node.get_logger().info(reached)
         return True
     waited = (clock.now().nanoseconds - since_ns) * 1e-9
     if waited < timeout_s:
         return False
-    node.get_logger().warning(f"{action} after {waited:.1f} s without {count} subscribers on {', '.join(short)}")
+    node.get_logger().warning(f"{action} after {waited:.1f} s without {'; '.join(missing)}")
     return True
 
 

@@ -5,7 +5,10 @@ The controller is the ``controller`` parameter, a name from the ``hwm_sim.contro
 entry-point group, and can be swapped while running; each installed controller's tunables
 are the parameters ``<controller>.<key>``.  A command goes out for every chunk of scans,
 also for ``passive`` (an empty command), so sim_node's timeout notices a dead controller
-whichever law runs.  What the controller estimates about the machine (e.g. the unbalance of
+whichever law runs.  Before any of them, as soon as the run is known (and, with
+``wait_for_subscribers``, that many nodes listen), an opening command, all passive, stamped at
+the run's start: sim_node's ``wait_for_controller`` waits for it, so the loop is closed, and
+recorded, from t = 0.  What the controller estimates about the machine (e.g. the unbalance of
 ``adaptive_scheduled``) goes out as JSON on ``/hwm/control/estimates`` with each command.
 """
 from __future__ import annotations
@@ -18,7 +21,7 @@ from std_msgs.msg import String
 
 from hwm_bridge.errors import NodeError
 from hwm_msgs_py.bundle import RIG_BUNDLE
-from hwm_msgs_py.contract import validate_run_info
+from hwm_msgs_py.contract import run_epoch_ns, validate_run_info
 from hwm_msgs_py.errors import ContractError
 from hwm_msgs_py.live import DAMPER_COMMAND, RigStream, command_cdr
 from hwm_msgs_py.topics import RUN_INFO
@@ -30,8 +33,10 @@ from .common import (
     check_parameters,
     declare,
     declare_all,
+    endpoints_ready,
     node_main,
     sample_stream_qos,
+    short_of,
     sim_time_overrides,
     steady_clock,
     stream_qos,
@@ -74,7 +79,11 @@ class ControlNode(Node):
         self.create_subscription(String, RUN_INFO, self._on_run_info, stream_qos(1, latched=True))
         self.commands_sent = 0
         self.outbox = Outbox()
-        self.create_timer(1.0 / p["tick_rate_hz"], self._tick, clock=steady_clock())
+        self.wait_subs, self.wait_timeout = p["wait_for_subscribers"], p["wait_timeout_s"]
+        self.steady = steady_clock()
+        self.t_start_wait: int | None = None       # the first run_info's arrival
+        self.opened = False                         # the run's opening command has gone out
+        self.create_timer(1.0 / p["tick_rate_hz"], self._tick, clock=self.steady)
         self.create_timer(1.0, self._route, clock=steady_clock())
         load_compiled_laws()
         self.get_logger().info(f"controller {name!r}; installed: {', '.join(sorted(self.classes))}; "
@@ -111,6 +120,9 @@ class ControlNode(Node):
         if self.rig is not None and self.rig.run_info == info:
             return
         self.rig = RigStream(info)
+        self.opened = False
+        if self.t_start_wait is None:
+            self.t_start_wait = self.steady.now().nanoseconds
         if self.input is not None:
             for sub in self.input.polled.subs.values():
                 self.destroy_subscription(sub)
@@ -124,11 +136,34 @@ class ControlNode(Node):
         for topic in self.input.route() if self.input is not None else ():
             self.get_logger().info(f"{topic}: its publisher sends no {RIG_BUNDLE}; taking it topic by topic")
 
-    def _tick(self):
-        if self.rig is None or self.input is None or not self.outbox.flush():
-            return
+    def _released(self) -> bool:
+        if self.wait_subs > 0 and endpoints_ready(
+                self, short_of({DAMPER_COMMAND: self.cmd_pub.get_subscription_count()}, self.wait_subs),
+                self.steady, self.t_start_wait, self.wait_timeout, "sending commands",
+                reached=f"{DAMPER_COMMAND} has {self.wait_subs} subscribers: sending commands"):
+            self.wait_subs = 0
+        return self.wait_subs <= 0
+
+    def _take_input(self) -> None:
         for topic, items in self.input.drain().items():
             self.rig.add(topic, [raw for raw, _ in items])
+
+    def _tick(self):
+        if self.rig is None or self.input is None:
+            return
+        if not self._released():
+            # what arrives meanwhile is kept here, not left to overflow the readers' queues; the
+            # first command then answers all of it
+            self._take_input()
+            return
+        if not self.opened:
+            # all passive, at the run's start: what sim_node's wait_for_controller waits for
+            self.outbox.put(self.cmd_pub, command_cdr(run_epoch_ns(self.rig.run_info), None))
+            self.opened = True
+            self.commands_sent += 1
+        if not self.outbox.flush():
+            return
+        self._take_input()
         chunk = self.rig.pop()
         if chunk is None:
             return

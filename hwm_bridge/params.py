@@ -89,7 +89,10 @@ SIM_NODE = (
           "minimum margins since the last)", 0.1, 1000.0),
     Param(_WAIT, 0, "before the first step, wait until every truth topic has this many subscribers (one of "
           "/hwm_sim/truth_bundle counts for each)", 0, 100),
-    replace(_WAIT_TIMEOUT, run_time=True),
+    Param("wait_for_controller", False, "before the first step, also wait for a first damper command (control_node "
+          "sends an opening one, all passive, once its wait_for_subscribers listen), so the loop is closed from t = 0"),
+    replace(_WAIT_TIMEOUT, run_time=True, description="give up waiting for subscribers and a controller after "
+            "this long (wall, s)"),
 )
 
 SENSOR_BRIDGE = (
@@ -114,6 +117,9 @@ CONTROL_NODE = (
     Param("controller", "passive", "damper controller (an entry point of hwm_sim.controllers; "
           "<controller>.<key> are its tunables)", run_time=True),
     Param("tick_rate_hz", 100.0, f"{_TICK}: arrived scans are processed", 1.0, 1000.0),
+    Param(_WAIT, 0, "hold the opening damper command (and the scans after it) back until /hwm/dampers/command "
+          "has this many subscribers (sim_node, a recorder)", 0, 100),
+    _WAIT_TIMEOUT,
 )
 
 RECORDER = (

@@ -22,7 +22,7 @@ from hwm_msgs_py.live import clock_cdr
 from hwm_msgs_py.replay import BagReplay
 from hwm_msgs_py.topics import CLOCK
 
-from .common import Outbox, declare_all, node_main, ros_type, steady_clock, stream_qos, subscribers_ready
+from .common import Outbox, declare_all, endpoints_ready, node_main, ros_type, short_of, steady_clock, stream_qos
 from .params import PLAYER
 
 
@@ -82,9 +82,9 @@ class Player(Node):
         self.passes += 1
 
     def _ready(self) -> bool:
-        if self.waiting and subscribers_ready(self, {t: p.get_subscription_count() for t, p in self.pubs.items()},
-                                              self.wait_subs, self.steady, self.t_created,
-                                              self.wait_timeout, "starting"):
+        if self.waiting and endpoints_ready(
+                self, short_of({t: p.get_subscription_count() for t, p in self.pubs.items()}, self.wait_subs),
+                self.steady, self.t_created, self.wait_timeout, "starting"):
             self.waiting = False
         return not self.waiting
 

@@ -33,13 +33,14 @@ from .common import (
     StreamPublishers,
     declare,
     declare_all,
+    endpoints_ready,
     node_main,
     ros_type,
     sample_stream_qos,
+    short_of,
     sim_time_overrides,
     steady_clock,
     stream_qos,
-    subscribers_ready,
 )
 from .params import SENSOR_BRIDGE
 
@@ -93,8 +94,8 @@ class SensorBridge(Node):
             self.get_logger().info(f"{topic}: its publisher sends no {TRUTH_BUNDLE}; taking it topic by topic")
 
     def _release(self) -> bool:
-        if self.wait_subs > 0 and subscribers_ready(self, self.rig.subscriber_counts(), self.wait_subs, self.steady,
-                                                    self.t_start, self.wait_timeout, "publishing"):
+        if self.wait_subs > 0 and endpoints_ready(self, short_of(self.rig.subscriber_counts(), self.wait_subs),
+                                                  self.steady, self.t_start, self.wait_timeout, "publishing"):
             self.wait_subs = 0
         return self.wait_subs <= 0
 

@@ -64,13 +64,14 @@ from .common import (
     check_parameters,
     declare,
     declare_all,
+    endpoints_ready,
     node_main,
     progress_qos,
     ros_type,
     sample_stream_qos,
+    short_of,
     steady_clock,
     stream_qos,
-    subscribers_ready,
 )
 from .params import SIM_NODE
 from .scene_publisher import ScenePublisher
@@ -105,8 +106,9 @@ class SimNode(Node):
         # stamps and /clock read this epoch plus sim time; the physics itself starts at t = 0
         self.epoch_ns = p["start_time_ns"] or time.time_ns()
         self.wait_subs, self.wait_timeout = p["wait_for_subscribers"], p["wait_timeout_s"]
+        self.wait_controller = p["wait_for_controller"]
 
-        self.run = RunControl(self.wait_subs > 0, self.sim.sample_period, p["duration_s"])
+        self.run = RunControl(self.wait_subs > 0 or self.wait_controller, self.sim.sample_period, p["duration_s"])
         self.pacer = Pacer(self.batch_period, 1.0 / tick, p["real_time_factor"])
         self.dampers = [n for n in self.model.element_names if n.startswith("damper_")]
         self.watchdog = CommandWatchdog(self.dampers, p["command_timeout_s"])
@@ -256,11 +258,23 @@ class SimNode(Node):
         self.holding = held
         return held
 
+    def _missing_for_start(self) -> list[str]:
+        subs = {t: n for t, n in self.streams.subscriber_counts().items() if t in self.truth_topics}
+        missing = short_of(subs, self.wait_subs)
+        # a controller that came up after the start would leave the first seconds uncontrolled
+        if self.wait_controller and not self.watchdog.received:
+            missing.append(f"the controller's opening command on {DAMPER_COMMAND}")
+        return missing
+
+    def _start_reason(self) -> str:
+        what = [f"all truth topics have >= {self.wait_subs} subscribers"] if self.wait_subs else []
+        what += ["the controller has sent its opening command"] if self.wait_controller else []
+        return f"{' and '.join(what)}: starting"
+
     def _tick(self):
-        if self.run.state is RunState.WAITING and subscribers_ready(
-                self, {t: n for t, n in self.streams.subscriber_counts().items() if t in self.truth_topics},
-                self.wait_subs, self.steady, self.t_start_wait, self.wait_timeout,
-                "starting", reached=f"all truth topics have >= {self.wait_subs} subscribers: starting"):
+        if self.run.state is RunState.WAITING and endpoints_ready(
+                self, self._missing_for_start(), self.steady, self.t_start_wait, self.wait_timeout, "starting",
+                reached=self._start_reason()):
             self.run.consumers_ready()
         # a keep-all reader's queue is full (the player's path) or a lossless consumer lags: hold
         if not self.outbox.flush() or not self.run.steps or self._held():

@@ -58,9 +58,12 @@ def node_parameters(values: dict, now: datetime) -> dict:
         if values.get(arg, "") != "":
             for node, param in targets:
                 out[node][param] = yaml.safe_load(values[arg])
-    # sim_node and the bridge hold their first sample until the recorder and the next node listen
-    out["sim_node"]["wait_for_subscribers"] = 2
+    # sim_node and the bridge hold their first sample until the recorder and the next node listen,
+    # the controller its first command until sim_node and the recorder do; sim_node starts only
+    # once the controller is up, so the loop is closed from t = 0
+    out["sim_node"].update(wait_for_subscribers=2, wait_for_controller=True)
     out["sensor_bridge"]["wait_for_subscribers"] = 2
+    out["control_node"]["wait_for_subscribers"] = 2
     return out
 
 

@@ -60,4 +60,22 @@ def test_typed_values_defaults_and_timestamped_bag(launch_file):
                                          "bag_path": "/data/b1", "controller": "skyhook_onoff"}, now)
     assert given["sim_node"]["speed_rpm"] == 800 and given["sensor_bridge"]["speed_setpoint_rpm"] == 800
     assert given["sim_node"]["duration_s"] == 15.0 and given["recorder"]["bag_path"] == "/data/b1"
-    assert given["control_node"] == {"use_sim_time": False, "controller": "skyhook_onoff"}
+    assert given["control_node"] == {"use_sim_time": False, "controller": "skyhook_onoff", "wait_for_subscribers": 2}
+
+
+def test_the_launch_file_waits_as_hwm_run_does(launch_file):
+    """Both bringups hold the start the same way: sim_node for its consumers and the controller's
+    opening command, the bridge for its consumers, the controller for sim_node and the recorder."""
+    import argparse
+
+    from hwm_bridge.bringup import _plan, add_run_parser
+
+    parser = argparse.ArgumentParser()
+    add_run_parser(parser.add_subparsers())
+    waits = ("wait_for_subscribers", "wait_for_controller")
+    launched = launch_file.node_parameters({k: v for k, (v, _) in launch_file.ARGS.items()}, datetime.now())
+    run = _plan(parser.parse_args(["run", "--duration", "2", "--out", "bags/x"]))["params"]
+    for node in launch_file.NODES:
+        assert {k: v for k, v in launched[node].items() if k in waits} == \
+            {k: v for k, v in run[node].items() if k in waits}, node
+    assert run["sim_node"]["wait_for_controller"] is True and run["control_node"]["wait_for_subscribers"] == 2

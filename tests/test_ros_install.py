@@ -14,6 +14,10 @@ from pathlib import Path
 import pytest
 from ros_helpers import REPO, ros_env
 
+from hwm_msgs_py.contract import run_epoch_ns
+from hwm_msgs_py.live import DAMPER_COMMAND
+from hwm_msgs_py.rig_reader import read_run_info, read_topics
+
 EXECUTABLES = ("sim_node", "sensor_bridge", "control_node", "recorder", "player")
 COLCON = Path(sys.executable).with_name("colcon")
 
@@ -91,8 +95,25 @@ def test_hwm_run_bringup(tmp_path, processes):
     counts = {ln.split()[0]: ln.split()[1] for ln in text.split("messages per topic:")[1].splitlines()
               if ln.startswith("  /")}
     assert counts["/rig/lvdt"] == counts["/hwm/tub/pose"] == "2000", counts
-    assert int(counts["/hwm/dampers/command"]) > 0
+    # the controller was in the loop, and recorded, from the run's start: its opening command
+    # (all passive, stamped at the run's epoch) comes first, its own commands follow
+    assert int(counts["/hwm/dampers/command"]) > 1, counts
+    commands = list(read_topics(out, [DAMPER_COMMAND])[DAMPER_COMMAND].messages())
+    first = commands[0].header.stamp
+    assert first.sec * 10**9 + first.nanosec == run_epoch_ns(read_run_info(out)) and not list(commands[0].name)
+    assert list(commands[1].name), "the controller's own commands name the dampers"
     shutil.rmtree(out)
+
+
+def test_a_missing_controller_delays_the_start_by_the_wait_timeout_only(tmp_path):
+    env = ros_env(69, tmp_path / "log")
+    log = tmp_path / "sim.log"
+    rc = _run_sim_node_to_duration([sys.executable, "-m", "hwm_bridge.sim_node", "--ros-args", "-p",
+                                    "wait_for_controller:=true", "-p", "wait_timeout_s:=0.5", "-p",
+                                    "duration_s:=0.2"], env, tmp_path, log)
+    text = log.read_text()
+    assert "without the controller's opening command on /hwm/dampers/command" in text, text
+    assert "reached duration_s = 0.2 s" in text and rc == 0, text
 
 
 def test_params_file_is_read_and_a_bad_value_refused(tmp_path):
