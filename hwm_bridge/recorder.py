@@ -40,6 +40,7 @@ from rosbags.interfaces import (
 
 from hwm_bridge.errors import NodeError
 from hwm_msgs_py.bundle import RIG_BUNDLE, TRUTH_BUNDLE
+from hwm_msgs_py.contract import run_epoch_ns
 from hwm_msgs_py.errors import HwmDataError
 from hwm_msgs_py.live import (
     DIAGNOSTICS,
@@ -51,7 +52,7 @@ from hwm_msgs_py.live import (
 )
 from hwm_msgs_py.rig_assembly import rig_channels
 from hwm_msgs_py.scene import Scene
-from hwm_msgs_py.split_bag import SplitBagWriter
+from hwm_msgs_py.split_bag import SplitBagWriter, received_run_info
 from hwm_msgs_py.topics import RUN_INFO, topic_spec
 from hwm_sim.core.config import load_config
 from hwm_sim.core.model import build_model
@@ -279,9 +280,22 @@ class Recorder(Node):
             {"received": total, "dropped": drops, "topics": n_topics, "last_ns": self.last_ns,
              "bag": str(self.shown_path) if self.bag is not None else "", "other_publishers": others}, "recorder"))
 
+    def _run_epoch_ns(self) -> int:
+        """The run's epoch as its run_info states it, 0 if it states none (or is no contract
+        run_info: the writer says so)."""
+        try:
+            return run_epoch_ns(received_run_info(self.run_info_raw, RUN_INFO)) if self.run_info_raw else 0
+        except HwmDataError:
+            return 0
+
     def _open(self):
         times = [t for _, t, _ in self.held if t > 0]
         start = min(times) if times else max(1, self.get_clock().now().nanoseconds)
+        # the bag starts at the run's t = 0 when it comes first, so what is stamped there
+        # (control_node's opening command) is logged at its stamp however late it arrives
+        epoch = self._run_epoch_ns()
+        if 0 < epoch < start:
+            start = epoch
         run_info = self.run_info_raw
         if run_info is None:
             self.get_logger().warning(f"no {RUN_INFO} after {self.info_timeout:g} s of data: the bag will not be a "

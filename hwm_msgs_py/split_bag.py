@@ -31,6 +31,16 @@ from .topics import QOS_LATCHED, RUN_INFO, STRING, TF_MESSAGE, TF_STATIC
 from .typestore import deserialize, serialize
 
 
+def received_run_info(data: bytes, source: str) -> dict:
+    """The run_info object in the CDR bytes of a received ``/rig/run_info``, checked against the
+    contract (:class:`~hwm_msgs_py.errors.HwmDataError` naming ``source`` if it is not one)."""
+    text = deserialize(bytes(data), STRING).data
+    try:
+        return validate_run_info(json.loads(text), source)
+    except json.JSONDecodeError as exc:
+        raise BagError(f"{source}: not valid JSON ({exc})") from None
+
+
 class SplitBagWriter:
     """Open with :meth:`open`, declare topics with :meth:`add_topic`, :meth:`write`, :meth:`close`.
 
@@ -50,11 +60,7 @@ class SplitBagWriter:
         self._run_info_cdr: bytes | None
         if isinstance(run_info, (bytes, bytearray, memoryview)):
             self._run_info_cdr = bytes(run_info)
-            try:
-                text = deserialize(self._run_info_cdr, STRING).data
-                self.run_info = validate_run_info(json.loads(text), f"{self.path} {RUN_INFO}")
-            except json.JSONDecodeError as exc:
-                raise BagError(f"{self.path} {RUN_INFO}: not valid JSON ({exc})") from None
+            self.run_info = received_run_info(self._run_info_cdr, f"{self.path} {RUN_INFO}")
             if self.run_info["schema"] != SCHEMA:
                 # live topics can only carry version 2 names, so what this bag holds is version 2
                 self.run_info = upgrade_run_info(self.run_info)

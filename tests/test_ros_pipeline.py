@@ -17,7 +17,7 @@ from hwm_bridge.bringup import missing_tail, stream_topics
 from hwm_bridge.scene_publisher import MARKER_RATE_HZ
 from hwm_msgs_py.bundle import RIG_BUNDLE, TRUTH_BUNDLE
 from hwm_msgs_py.convert import stamps_ns
-from hwm_msgs_py.live import stamp_offset
+from hwm_msgs_py.live import header_stamp_ns, stamp_offset
 from hwm_msgs_py.rig_reader import list_topics, read_rig_bag, read_topics
 from hwm_msgs_py.topics import RIG_LVDT, RUN_INFO, TF_STATIC, TUB_POSE
 from hwm_sim.core.config import load_config
@@ -200,6 +200,16 @@ def test_commands_reached_the_simulator_and_nothing_was_dropped(live_bag):
     for ln in lines:
         _, _, dropped = ln.split()
         assert dropped == "0", ln
+
+
+def test_every_stamped_message_is_logged_at_its_stamp(live_bag):
+    # the bag starts at the run's epoch, so nothing stamped in the run (control_node's opening
+    # command at t = 0, whenever it arrives) is moved to a later start
+    for topic, data in read_topics(live_bag["bag"]).items():
+        at = stamp_offset(data.msgtype)
+        if at is not None:
+            stamps = [header_stamp_ns(raw, at) for raw in data.raw]
+            np.testing.assert_array_equal(np.asarray(data.log_ns, dtype=np.int64), stamps, err_msg=topic)
 
 
 def test_record_play_record_gives_the_same_messages(live_bag, tmp_path):
