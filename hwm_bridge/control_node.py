@@ -84,7 +84,7 @@ class ControlNode(Node):
         self.t_start_wait: int | None = None       # the first run_info's arrival
         self.opened = False                         # the run's opening command has gone out
         self.create_timer(1.0 / p["tick_rate_hz"], self._tick, clock=self.steady)
-        self.create_timer(1.0, self._route, clock=steady_clock())
+        self.create_timer(1.0, self._route, clock=self.steady)
         load_compiled_laws()
         self.get_logger().info(f"controller {name!r}; installed: {', '.join(sorted(self.classes))}; "
                                f"waiting for {RUN_INFO}")

@@ -47,9 +47,9 @@ class DropCounter:
 
 class OpenGate:
     """When a live bag may open.  The bag starts at its first sample (or at the run's epoch
-    from run_info, when that comes first), so it waits for run_info and a stamped sample; a run_info that beats the first sample must not pin the start to
-    whatever the clock reads.  ``timeout_s`` (wall) after the first of them arrived, it opens
-    with what it has."""
+    from run_info, when that comes first), so it waits for run_info and a stamped sample; a
+    run_info that beats the first sample must not pin the start to whatever the clock reads.
+    ``timeout_s`` (wall) after the first of them arrived, it opens with what it has."""
 
     def __init__(self, timeout_s: float):
         self.timeout_ns = int(round(timeout_s * 1e9))
