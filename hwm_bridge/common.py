@@ -206,6 +206,25 @@ def endpoints_ready(node: Node, missing: list[str], clock: Clock, since_ns: int,
     return True
 
 
+class SubscriberWait:
+    """A node's one hold before it starts sending: released once every topic ``counts()`` names
+    has ``count`` subscribers, or ``timeout_s`` (wall, on ``clock``) after ``since_ns`` (default:
+    now) -- see :func:`endpoints_ready`.  A count of 0 never holds; once released it stays so."""
+
+    def __init__(self, node: Node, count: int, timeout_s: float, clock: Clock, action: str,
+                 reached: str | None = None):
+        self.node, self.count, self.timeout_s, self.clock = node, count, timeout_s, clock
+        self.action, self.reached = action, reached
+        self.since_ns = clock.now().nanoseconds
+
+    def released(self, counts: Callable[[], dict[str, int]]) -> bool:
+        """Whether the hold is over; ``counts`` (topic -> subscribers) is asked only while it is not."""
+        if self.count > 0 and endpoints_ready(self.node, short_of(counts(), self.count), self.clock, self.since_ns,
+                                              self.timeout_s, self.action, self.reached):
+            self.count = 0
+        return self.count <= 0
+
+
 class StreamPublishers:
     """A producer's per-sample streams: every batch goes out as one bundle
     (:mod:`hwm_msgs_py.bundle`), which the lossless consumers take, and message by message on

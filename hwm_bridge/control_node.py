@@ -30,13 +30,12 @@ from hwm_sim.core.control import ControllerError, available_controllers, load_co
 from .common import (
     Outbox,
     StreamInput,
+    SubscriberWait,
     check_parameters,
     declare,
     declare_all,
-    endpoints_ready,
     node_main,
     sample_stream_qos,
-    short_of,
     sim_time_overrides,
     steady_clock,
     stream_qos,
@@ -79,9 +78,10 @@ class ControlNode(Node):
         self.create_subscription(String, RUN_INFO, self._on_run_info, stream_qos(1, latched=True))
         self.commands_sent = 0
         self.outbox = Outbox()
-        self.wait_subs, self.wait_timeout = p["wait_for_subscribers"], p["wait_timeout_s"]
         self.steady = steady_clock()
-        self.t_start_wait: int | None = None       # the first run_info's arrival
+        self.wait = SubscriberWait(self, p["wait_for_subscribers"], p["wait_timeout_s"], self.steady,
+                                   "sending commands", f"{DAMPER_COMMAND} has {p['wait_for_subscribers']} "
+                                   "subscribers: sending commands")
         self.opened = False                         # the run's opening command has gone out
         self.create_timer(1.0 / p["tick_rate_hz"], self._tick, clock=self.steady)
         self.create_timer(1.0, self._route, clock=self.steady)
@@ -119,10 +119,10 @@ class ControlNode(Node):
             return
         if self.rig is not None and self.rig.run_info == info:
             return
+        if self.rig is None:        # the wait counts from the first run_info
+            self.wait.since_ns = self.steady.now().nanoseconds
         self.rig = RigStream(info)
         self.opened = False
-        if self.t_start_wait is None:
-            self.t_start_wait = self.steady.now().nanoseconds
         if self.input is not None:
             for sub in self.input.polled.subs.values():
                 self.destroy_subscription(sub)
@@ -136,14 +136,6 @@ class ControlNode(Node):
         for topic in self.input.route() if self.input is not None else ():
             self.get_logger().info(f"{topic}: its publisher sends no {RIG_BUNDLE}; taking it topic by topic")
 
-    def _released(self) -> bool:
-        if self.wait_subs > 0 and endpoints_ready(
-                self, short_of({DAMPER_COMMAND: self.cmd_pub.get_subscription_count()}, self.wait_subs),
-                self.steady, self.t_start_wait, self.wait_timeout, "sending commands",
-                reached=f"{DAMPER_COMMAND} has {self.wait_subs} subscribers: sending commands"):
-            self.wait_subs = 0
-        return self.wait_subs <= 0
-
     def _take_input(self) -> None:
         for topic, items in self.input.drain().items():
             self.rig.add(topic, [raw for raw, _ in items])
@@ -151,7 +143,7 @@ class ControlNode(Node):
     def _tick(self):
         if self.rig is None or self.input is None:
             return
-        if not self._released():
+        if not self.wait.released(lambda: {DAMPER_COMMAND: self.cmd_pub.get_subscription_count()}):
             # what arrives meanwhile is kept here, not left to overflow the readers' queues; the
             # first command then answers all of it
             self._take_input()

@@ -22,7 +22,7 @@ from hwm_msgs_py.live import clock_cdr
 from hwm_msgs_py.replay import BagReplay
 from hwm_msgs_py.topics import CLOCK
 
-from .common import Outbox, declare_all, endpoints_ready, node_main, ros_type, short_of, steady_clock, stream_qos
+from .common import Outbox, SubscriberWait, declare_all, node_main, ros_type, steady_clock, stream_qos
 from .params import PLAYER
 
 
@@ -33,7 +33,6 @@ class Player(Node):
         path, topics, tick = p["bag_path"], p["topics"], p["tick_rate_hz"]
         self.rate, self.loop, self.offset_s = p["rate"], p["loop"], p["start_offset_s"]
         self.publish_clock, self.exit_when_done = p["publish_clock"], p["exit_when_done"]
-        self.wait_subs, self.wait_timeout = p["wait_for_subscribers"], p["wait_timeout_s"]
         if not path:
             raise NodeError("parameter bag_path: no bag given (--ros-args -p bag_path:=DIR)")
         wanted = [t.strip() for t in topics.split(",") if t.strip()] or None
@@ -64,8 +63,7 @@ class Player(Node):
             self.pubs[topic] = self.create_publisher(cls, topic, qos)
         self.clock_pub = self.create_publisher(ClockMsg, CLOCK, stream_qos()) if self.publish_clock else None
         self.steady = steady_clock()
-        self.t_created = self.steady.now().nanoseconds
-        self.waiting = self.wait_subs > 0
+        self.wait = SubscriberWait(self, p["wait_for_subscribers"], p["wait_timeout_s"], self.steady, "starting")
         self.counts = dict.fromkeys(self.pubs, 0)
         self.outbox = Outbox()
         self.passes = 0
@@ -82,11 +80,7 @@ class Player(Node):
         self.passes += 1
 
     def _ready(self) -> bool:
-        if self.waiting and endpoints_ready(
-                self, short_of({t: p.get_subscription_count() for t, p in self.pubs.items()}, self.wait_subs),
-                self.steady, self.t_created, self.wait_timeout, "starting"):
-            self.waiting = False
-        return not self.waiting
+        return self.wait.released(lambda: {t: p.get_subscription_count() for t, p in self.pubs.items()})
 
     def _tick(self):
         if not self._ready() or not self.outbox.flush():

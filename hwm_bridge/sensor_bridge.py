@@ -31,13 +31,12 @@ from .common import (
     PublisherCensus,
     StreamInput,
     StreamPublishers,
+    SubscriberWait,
     declare,
     declare_all,
-    endpoints_ready,
     node_main,
     ros_type,
     sample_stream_qos,
-    short_of,
     sim_time_overrides,
     steady_clock,
     stream_qos,
@@ -53,7 +52,6 @@ class SensorBridge(Node):
         super().__init__("sensor_bridge", **kwargs)
         cfg = load_config(declare(self, SENSOR_BRIDGE[0]) or None)
         p = declare_all(self, SENSOR_BRIDGE[1:], cfg)
-        self.wait_subs, self.wait_timeout = p["wait_for_subscribers"], p["wait_timeout_s"]
         epoch = p["start_time_ns"] or time.time_ns()
         # the simulator's drum programme does not reach the rig's readings: a constant one will do
         run = assemble_run(cfg, RunPlan(Programme([{"hold_rpm": 0.0, "duration_s": 1.0}]),
@@ -78,7 +76,7 @@ class SensorBridge(Node):
                                              RUN_INFO])
 
         self.steady = steady_clock()
-        self.t_start = self.steady.now().nanoseconds
+        self.wait = SubscriberWait(self, p["wait_for_subscribers"], p["wait_timeout_s"], self.steady, "publishing")
         self.held: list = []
         self.outbox = Outbox()
         self.scans = 0
@@ -94,10 +92,7 @@ class SensorBridge(Node):
             self.get_logger().info(f"{topic}: its publisher sends no {TRUTH_BUNDLE}; taking it topic by topic")
 
     def _release(self) -> bool:
-        if self.wait_subs > 0 and endpoints_ready(self, short_of(self.rig.subscriber_counts(), self.wait_subs),
-                                                  self.steady, self.t_start, self.wait_timeout, "publishing"):
-            self.wait_subs = 0
-        return self.wait_subs <= 0
+        return self.wait.released(self.rig.subscriber_counts)
 
     def _tick(self):
         # while a keep-all reader's queue is full, take no more truth
