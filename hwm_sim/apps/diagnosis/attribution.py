@@ -20,7 +20,7 @@
    ambiguous, and the one of them with the fewest parameters is named
    (:meth:`Diagnosis._simplest`).
 5. Forward selection: only while the chosen effect leaves a validation residual beyond noise
-   plus tolerance, the ``SECOND_EFFECT_TRIES`` next candidates are tried on top of it and
+   plus tolerance, every other candidate not ambiguous with it is tried on top of it and
    kept under the same tests against the one-effect model, on the validation runs.  That
    reference is the chosen effect's fit polished once more: the pair fits go on converging
    the first effect's parameters, which must not count for the second.
@@ -65,7 +65,6 @@ from hwm_sim.core.batch import run_batch
 ALPHA = 0.01
 MIN_GAIN = 0.10
 AMBIGUITY_P = 0.05
-SECOND_EFFECT_TRIES = 4
 POLISH = 2
 POLISH_EVALUATIONS = 16
 BOOTSTRAP = 200
@@ -639,8 +638,10 @@ class Diagnosis:
         if significant:
             best, ambiguous = self._simplest(significant[0], ranked)
             selected = [best.name]
+            # every one: how an effect ranks alone says little of what it adds to another (a
+            # door gasket next to a strong cabinet compliance ranked last alone)
             tries = [s.name for s in ranked if s is not best and s.name not in ambiguous
-                     and math.isfinite(s.val_gap)][:SECOND_EFFECT_TRIES]
+                     and math.isfinite(s.val_gap)]
             self.log(f"validation gap left by {best.name}: {best.val_gap:.3g}, statistic "
                      f"{statistic(self.t_val, best.r_val):.3g} (explained below {val_threshold:.3g})")
             if tries and statistic(self.t_val, best.r_val) > val_threshold:
