@@ -9,7 +9,14 @@ import numpy as np
 import pytest
 
 from hwm_sim.apps.diagnosis import attribution
-from hwm_sim.apps.diagnosis.attribution import MIN_GAIN, Diagnosis, NamedParam, Split, model_form_bar
+from hwm_sim.apps.diagnosis.attribution import (
+    MIN_GAIN,
+    Diagnosis,
+    NamedParam,
+    Split,
+    model_form_bar,
+    second_tries,
+)
 from hwm_sim.apps.diagnosis.effects import Param
 from hwm_sim.apps.diagnosis.fit import Fit, Spec
 
@@ -240,3 +247,12 @@ def test_candidates_are_ranked_on_every_training_run_each_predicted_by_the_other
     d.split = SimpleNamespace(cross_validates=False)
     assert d._validation_jacobian(f, r_val, None) is None
     assert d._cross_validated_gap(f, r_val, None) == attribution.gap(r_val)
+
+
+def test_every_candidate_the_data_can_tell_from_the_first_is_tried_as_the_second():
+    def scored(name, val_gap):
+        return SimpleNamespace(name=name, val_gap=val_gap)
+    ranked = [scored(n, g) for n, g in (("a", 1.0), ("b", 1.1), ("c", 1.2), ("d", math.nan), ("e", 1.3),
+                                        ("f", 1.4), ("g", 1.5), ("h", 1.6))]
+    # far more than a few: the last-ranked alone may be what the first leaves
+    assert second_tries(ranked, ranked[1], ["c"]) == ["a", "e", "f", "g", "h"]

@@ -222,6 +222,14 @@ def per_channel(target: Target, r: np.ndarray) -> dict[str, float]:
     return {ch: gap(np.array(v)) for ch, v in out.items()}
 
 
+def second_tries(ranked: list[Candidate], best: Candidate, ambiguous: list[str]) -> list[str]:
+    """The candidates tried on top of ``best``, in rank order: every other one that the data can
+    tell from it and that has a validation gap.  Not only the next few by rank: how an effect
+    ranks alone says little of what it adds to another (a door gasket next to a strong cabinet
+    compliance ranked last alone at nuisance case 27 of seed 93077)."""
+    return [s.name for s in ranked if s is not best and s.name not in ambiguous and math.isfinite(s.val_gap)]
+
+
 def _why_none(rejected: list[str], test_gain: float, indistinct: list[str]) -> str:
     """Why a verdict names no effect, in the words of the report."""
     if rejected:
@@ -638,10 +646,7 @@ class Diagnosis:
         if significant:
             best, ambiguous = self._simplest(significant[0], ranked)
             selected = [best.name]
-            # every one: how an effect ranks alone says little of what it adds to another (a
-            # door gasket next to a strong cabinet compliance ranked last alone)
-            tries = [s.name for s in ranked if s is not best and s.name not in ambiguous
-                     and math.isfinite(s.val_gap)]
+            tries = second_tries(ranked, best, ambiguous)
             self.log(f"validation gap left by {best.name}: {best.val_gap:.3g}, statistic "
                      f"{statistic(self.t_val, best.r_val):.3g} (explained below {val_threshold:.3g})")
             if tries and statistic(self.t_val, best.r_val) > val_threshold:
