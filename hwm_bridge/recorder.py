@@ -41,6 +41,7 @@ from rosbags.interfaces import (
 from hwm_bridge.errors import NodeError
 from hwm_msgs_py.bundle import RIG_BUNDLE, TRUTH_BUNDLE
 from hwm_msgs_py.contract import run_epoch_ns
+from hwm_msgs_py.convert import received_run_info
 from hwm_msgs_py.errors import HwmDataError
 from hwm_msgs_py.live import (
     DIAGNOSTICS,
@@ -52,7 +53,7 @@ from hwm_msgs_py.live import (
 )
 from hwm_msgs_py.rig_assembly import rig_channels
 from hwm_msgs_py.scene import Scene
-from hwm_msgs_py.split_bag import SplitBagWriter, received_run_info
+from hwm_msgs_py.split_bag import SplitBagWriter
 from hwm_msgs_py.topics import RUN_INFO, topic_spec
 from hwm_sim.core.config import load_config
 from hwm_sim.core.model import build_model

@@ -19,6 +19,7 @@ from hwm_sim.core.samples import RigSamples, TruthSamples
 
 from .cdr_columns import FixedLayout
 from .contract import ContractError, layout_elements, validate_run_info
+from .errors import BagError
 from .topics import (
     ACCEL_STAMPED,
     ACCELEROMETERS,
@@ -243,6 +244,16 @@ def run_info_msg(run_info: Mapping) -> object:
     except (TypeError, ValueError) as exc:
         raise ContractError(f"run_info is not valid JSON: {exc}") from None
     return msg_class(STRING)(data=text)
+
+
+def received_run_info(data: bytes, source: str) -> dict:
+    """The run_info object in the CDR bytes of a received ``/rig/run_info``, checked against the
+    contract (:class:`~hwm_msgs_py.errors.HwmDataError` naming ``source`` if it is not one)."""
+    text = deserialize(bytes(data), STRING).data
+    try:
+        return validate_run_info(json.loads(text), source)
+    except json.JSONDecodeError as exc:
+        raise BagError(f"{source}: not valid JSON ({exc})") from None
 
 
 def clock_msg(stamp_ns: int) -> object:

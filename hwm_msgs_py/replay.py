@@ -8,7 +8,6 @@ legal ROS 2 name) as ``/rig/accel_<n>``, and its run_info with ``"schema": "hwm-
 """
 from __future__ import annotations
 
-import json
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,11 +15,11 @@ from pathlib import Path
 from rosbags.interfaces import Qos
 from rosbags.rosbag2 import Reader
 
-from .contract import SCHEMA, topic_from_bag, upgrade_run_info, validate_run_info
-from .convert import run_info_msg
+from .contract import SCHEMA, topic_from_bag, upgrade_run_info
+from .convert import received_run_info, run_info_msg
 from .errors import BagError, HwmDataError
 from .topics import QOS_STREAM, RUN_INFO, STRING, topic_spec
-from .typestore import deserialize, serialize, typestore
+from .typestore import serialize, typestore
 
 
 @dataclass(frozen=True)
@@ -90,11 +89,11 @@ class BagReplay:
             return None, None
         try:
             _, _, data = next(self._opened().messages(connections=info_conns))
-            info = validate_run_info(json.loads(deserialize(data, STRING).data), f"{self.path} {RUN_INFO}")
+            info = received_run_info(data, f"{self.path} {RUN_INFO}")
         except StopIteration:
             self.run_info_problem = f"{RUN_INFO} has no message"
             return None, None
-        except (json.JSONDecodeError, HwmDataError) as exc:
+        except HwmDataError as exc:
             self.run_info_problem = str(exc)
             return None, None
         if info["schema"] == SCHEMA:

@@ -15,7 +15,6 @@ transient-local messages where they arrived; a reader of the whole bag finds the
 """
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -24,21 +23,11 @@ from rosbags.interfaces import Qos
 
 from .bag_file import BagFile, FileEntry, TopicEntry, bag_info, write_metadata_yaml
 from .contract import SCHEMA, upgrade_run_info, validate_run_info
-from .convert import run_info_msg
+from .convert import received_run_info, run_info_msg
 from .errors import BagError
 from .scene import tf_static_msg
 from .topics import QOS_LATCHED, RUN_INFO, STRING, TF_MESSAGE, TF_STATIC
-from .typestore import deserialize, serialize
-
-
-def received_run_info(data: bytes, source: str) -> dict:
-    """The run_info object in the CDR bytes of a received ``/rig/run_info``, checked against the
-    contract (:class:`~hwm_msgs_py.errors.HwmDataError` naming ``source`` if it is not one)."""
-    text = deserialize(bytes(data), STRING).data
-    try:
-        return validate_run_info(json.loads(text), source)
-    except json.JSONDecodeError as exc:
-        raise BagError(f"{source}: not valid JSON ({exc})") from None
+from .typestore import serialize
 
 
 class SplitBagWriter:
