@@ -378,6 +378,7 @@ class Result:
     final_fit: Fit
     nominal_val_gap: float           # validation runs, noise + tolerance units
     recal_val_gap: float
+    recal_cv_gap: float              # training runs, each predicted by the fit on the others
     val_threshold: float
     scored: list[Candidate]
     second: list[Candidate]
@@ -616,10 +617,10 @@ class Diagnosis:
         recal_fit = self._fit(self.t_fit, recal_spec)
         recal_val = evaluate(self.replayer, self.t_val, recal_fit.parts)
         recal_jac_val = self._validation_jacobian(recal_fit, recal_val, None)
-        self.val_gaps = (gap(evaluate(self.replayer, self.t_val, [])), gap(recal_val))
+        self.val_gaps = (gap(evaluate(self.replayer, self.t_val, [])), gap(recal_val),
+                         self._cross_validated_gap(recal_fit, recal_val, recal_jac_val))
         self.log(f"validation gap nominal {self.val_gaps[0]:.3g}, recalibrated {self.val_gaps[1]:.3g}; "
-                 f"cross-validated recalibrated {self._cross_validated_gap(recal_fit, recal_val, recal_jac_val):.3g} "
-                 "(noise + tolerance units)")
+                 f"cross-validated recalibrated {self.val_gaps[2]:.3g} (noise + tolerance units)")
 
         def candidate(cid):
             eff = self.effects[cid]

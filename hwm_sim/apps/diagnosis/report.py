@@ -142,6 +142,7 @@ def build_report(res, loaded, effects: dict, dataset: str, config: str, calibrat
         "localization_after": _map_entries(res.map_target, res.final_map)[:20],
         "recalibration": {"params": recal_params, "param_stderr": recal_errs, "heldout_gap": v.gap_recalibrated},
         "validation": {"nominal_gap": res.nominal_val_gap, "recalibrated_gap": res.recal_val_gap,
+                       "recalibrated_cross_validated_gap": res.recal_cv_gap,
                        "threshold": res.val_threshold},
         "candidates": candidates,
         "second_effect": second,
