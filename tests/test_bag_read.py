@@ -112,6 +112,52 @@ def test_foreign_bag_with_epoch_stamps_and_shuffled_scans(tmp_path, foreign_rig)
     assert back.t[0] == 0.0 and back.t[-1] == pytest.approx((N - 1) * 1e-3)
 
 
+def _as_dict(value):
+    """A rosbags message as the plain dict another library's encoder takes."""
+    if hasattr(value, "__dataclass_fields__"):
+        return {k: _as_dict(getattr(value, k)) for k in value.__dataclass_fields__ if k != "__msgtype__"}
+    if isinstance(value, np.ndarray | list):
+        return [_as_dict(v) for v in value]
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def write_other_library_bag(path, rig):
+    """A contract bag whose MCAP file and CDR come from mcap-ros2-support's writer (zstd chunks of
+    4 kB) and whose metadata.yaml is what Humble's rosbag2 writes (version 5): nothing of rosbags
+    but the message definitions' text."""
+    from mcap_ros2.writer import Writer as McapWriter
+
+    path.mkdir()
+    counts, types, schemas = {}, {}, {}
+    first, last = int(rig.stamp_ns[0]) - 10**9, int(rig.stamp_ns[-1])
+    with open(path / "run_0.mcap", "wb") as f:
+        writer = McapWriter(f, chunk_size=4096)
+        info = ("/rig/run_info", "std_msgs/msg/String", T["std_msgs/msg/String"](data=json.dumps(rig.run_info)))
+        for i, msgs in [(-1, [info])] + [(i, _scan_messages(rig, i)) for i in range(len(rig))]:
+            for topic, msgtype, msg in msgs:
+                if msgtype not in schemas:
+                    schemas[msgtype] = writer.register_msgdef(msgtype, STORE.generate_msgdef(msgtype, ros_version=2)[0])
+                counts[topic], types[topic] = counts.get(topic, 0) + 1, msgtype
+                log_ns = first if i < 0 else int(rig.stamp_ns[i])
+                writer.write_message(topic, schemas[msgtype], _as_dict(msg), log_time=log_ns, publish_time=log_ns)
+        writer.finish()
+    topics = "".join(f"    - topic_metadata:\n        name: {t}\n        type: {types[t]}\n"
+                     f"        serialization_format: cdr\n        offered_qos_profiles: \"\"\n"
+                     f"      message_count: {counts[t]}\n" for t in counts)
+    span = f"duration:\n    nanoseconds: {last - first}\n  starting_time:\n    nanoseconds_since_epoch: {first}"
+    (path / "metadata.yaml").write_text(
+        f"rosbag2_bagfile_information:\n  version: 5\n  storage_identifier: mcap\n  {span}\n"
+        f"  message_count: {sum(counts.values())}\n  topics_with_message_count:\n{topics}"
+        f"  compression_format: \"\"\n  compression_mode: \"\"\n  relative_file_paths:\n    - run_0.mcap\n")
+    return path
+
+
+def test_bag_of_another_mcap_library_with_humble_metadata(tmp_path, foreign_rig):
+    back = read_rig_bag(write_other_library_bag(tmp_path / "other", foreign_rig))
+    _assert_same(back, foreign_rig)
+    assert back.run_info == foreign_rig.run_info
+
+
 def test_foreign_r2l3_bag(tmp_path):
     rig = make_rig(N, "R2L3", start_ns=START_NS, run_info=make_run_info("R2L3"))
     back = read_rig_bag(write_foreign_bag(tmp_path / "r2l3", rig))
