@@ -76,6 +76,9 @@ def test_report_json_schema_and_the_three_way_split(with_effect):
     assert {c["effect"] for c in rep["candidates"]} == set(CANDIDATES)
     v = rep["verdict"]
     assert v["status"] in ("no_gap", "explained", "partially_explained", "unexplained")
+    # what the candidates rank by, and the baseline it is compared with: the named effect does better
+    named = {c["effect"]: c for c in rep["candidates"]}[v["effects"][0]]
+    assert 0 < named["cross_validated_gap"] < rep["validation"]["recalibrated_cross_validated_gap"]
     assert v["shrink"] == pytest.approx(1 - v["heldout_gap_after"] / v["heldout_gap_before"])
     amps = [r for r in v["table_3_2"] if r["statistic"] == "amp"]
     assert {r["run"] for r in amps} == set(runs["test"]) and {"x", "y"} <= {r["channel"] for r in amps}
