@@ -5,6 +5,7 @@ import json
 
 import numpy as np
 import pytest
+import yaml
 from msgs_fixtures import make_rig, make_run_info, make_truth
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
@@ -141,14 +142,13 @@ def write_other_library_bag(path, rig):
                 log_ns = first if i < 0 else int(rig.stamp_ns[i])
                 writer.write_message(topic, schemas[msgtype], _as_dict(msg), log_time=log_ns, publish_time=log_ns)
         writer.finish()
-    topics = "".join(f"    - topic_metadata:\n        name: {t}\n        type: {types[t]}\n"
-                     f"        serialization_format: cdr\n        offered_qos_profiles: \"\"\n"
-                     f"      message_count: {counts[t]}\n" for t in counts)
-    span = f"duration:\n    nanoseconds: {last - first}\n  starting_time:\n    nanoseconds_since_epoch: {first}"
-    (path / "metadata.yaml").write_text(
-        f"rosbag2_bagfile_information:\n  version: 5\n  storage_identifier: mcap\n  {span}\n"
-        f"  message_count: {sum(counts.values())}\n  topics_with_message_count:\n{topics}"
-        f"  compression_format: \"\"\n  compression_mode: \"\"\n  relative_file_paths:\n    - run_0.mcap\n")
+    meta = {"version": 5, "storage_identifier": "mcap", "duration": {"nanoseconds": last - first},
+            "starting_time": {"nanoseconds_since_epoch": first}, "message_count": sum(counts.values()),
+            "topics_with_message_count": [
+                {"topic_metadata": {"name": t, "type": types[t], "serialization_format": "cdr",
+                                    "offered_qos_profiles": ""}, "message_count": n} for t, n in counts.items()],
+            "compression_format": "", "compression_mode": "", "relative_file_paths": ["run_0.mcap"]}
+    (path / "metadata.yaml").write_text(yaml.safe_dump({"rosbag2_bagfile_information": meta}, sort_keys=False))
     return path
 
 
