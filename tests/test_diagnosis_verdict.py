@@ -58,7 +58,7 @@ def _diagnosis(residuals: dict) -> Diagnosis:
     d.t_test = d.t_test_all = d.t_map = d.t_train = _Target()
     d.tolerance, d.replayer, d.workers, d.log = _Tolerance(), _Replayer(), 1, lambda m: None
     d.whiten = None
-    d.val_gaps, d.val_threshold = (1.0, 1.0, 1.0), 1.0
+    d.val_gaps, d.val_threshold = attribution.BaselineGaps(1.0, 1.0, 1.0), 1.0
     d._residuals = residuals
     return d
 

@@ -38,6 +38,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from scipy.stats import f as f_dist
@@ -358,6 +359,14 @@ class Verdict:
         return _effects_of(self.indistinct_params)
 
 
+class BaselineGaps(NamedTuple):
+    """What the candidates are measured against (noise + tolerance units), named as in
+    :class:`Result`, which takes them in this order."""
+    nominal_val_gap: float           # validation runs
+    recal_val_gap: float
+    recal_cv_gap: float              # training runs, each predicted by the fit on the others
+
+
 @dataclass
 class Result:
     """Everything a report is built from."""
@@ -617,10 +626,10 @@ class Diagnosis:
         recal_fit = self._fit(self.t_fit, recal_spec)
         recal_val = evaluate(self.replayer, self.t_val, recal_fit.parts)
         recal_jac_val = self._validation_jacobian(recal_fit, recal_val, None)
-        self.val_gaps = (gap(evaluate(self.replayer, self.t_val, [])), gap(recal_val),
-                         self._cross_validated_gap(recal_fit, recal_val, recal_jac_val))
-        self.log(f"validation gap nominal {self.val_gaps[0]:.3g}, recalibrated {self.val_gaps[1]:.3g}; "
-                 f"cross-validated recalibrated {self.val_gaps[2]:.3g} (noise + tolerance units)")
+        gaps = self.val_gaps = BaselineGaps(gap(evaluate(self.replayer, self.t_val, [])), gap(recal_val),
+                                            self._cross_validated_gap(recal_fit, recal_val, recal_jac_val))
+        self.log(f"validation gap nominal {gaps.nominal_val_gap:.3g}, recalibrated {gaps.recal_val_gap:.3g}; "
+                 f"cross-validated recalibrated {gaps.recal_cv_gap:.3g} (noise + tolerance units)")
 
         def candidate(cid):
             eff = self.effects[cid]
