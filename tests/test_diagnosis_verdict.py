@@ -11,7 +11,6 @@ import pytest
 from hwm_sim.apps.diagnosis import attribution
 from hwm_sim.apps.diagnosis.attribution import (
     MIN_GAIN,
-    STRONG_MIN_GAIN,
     Diagnosis,
     NamedParam,
     Split,
@@ -77,10 +76,9 @@ def by_label(monkeypatch):
     return install
 
 
-def _verdict(d: Diagnosis, min_gain: float = MIN_GAIN):
+def _verdict(d: Diagnosis):
     split = Split([], [], [])
-    return d._result(split, _fit("recal"), _fit("final"), [], [], ["door_gasket"], [], [], [], [], 0.0,
-                     min_gain=min_gain).verdict
+    return d._result(split, _fit("recal"), _fit("final"), [], [], ["door_gasket"], [], [], [], [], 0.0).verdict
 
 
 def test_an_effect_that_does_not_help_on_the_test_runs_is_not_named(by_label):
@@ -106,36 +104,6 @@ def test_an_effect_the_test_runs_confirm_is_named(by_label):
     d = by_label({"nominal": np.full(20, 10.0), "recal": np.full(20, 5.0), "final": np.full(20, 3.0)})
     v = _verdict(d)
     assert v.status == "partially_explained" and v.effects == ["door_gasket"]
-
-
-def test_the_test_runs_demand_the_gain_selection_demanded(by_label):
-    # a 7 % test-run gain refutes an effect selected from MIN_GAIN and confirms one selected
-    # from STRONG_MIN_GAIN
-    runs = {"nominal": np.full(20, 10.0), "recal": np.full(20, 5.0), "final": np.full(20, 5.0 * 0.93)}
-    refuted = _verdict(by_label(runs))
-    assert refuted.effects == [] and refuted.not_confirmed == ["door_gasket"] and refuted.selection_min_gain == MIN_GAIN
-    assert f"named from {100 * MIN_GAIN:.0f} %" in refuted.reason
-    confirmed = _verdict(by_label(runs), min_gain=STRONG_MIN_GAIN)
-    assert confirmed.effects == ["door_gasket"] and confirmed.not_confirmed == []
-    assert confirmed.selection_min_gain == STRONG_MIN_GAIN
-
-
-def test_a_candidate_far_beyond_its_model_form_bar_needs_less_validation_gain():
-    def judged(fit_gain, gain, bar_members):
-        c = attribution.Candidate(("a",), None, 1, np.zeros(4), 0.0, 0.0, 1.0, gain, False, fit_gain,
-                                  np.asarray(bar_members), 1.0, None)
-        Diagnosis._judge([c])
-        return c
-    members = np.r_[np.full(23, 0.02), 0.04]          # bar 0.04 (the largest member)
-    strong = judged(fit_gain=3 * 0.04 + 1e-9, gain=0.06, bar_members=members)
-    assert strong.model_form_bar == pytest.approx(0.04) and strong.min_gain == STRONG_MIN_GAIN and strong.significant
-    # just under the margin: the usual minimum, and 6 % is not enough
-    weak = judged(fit_gain=3 * 0.04 - 1e-3, gain=0.06, bar_members=members)
-    assert weak.min_gain == MIN_GAIN and not weak.significant
-    # beyond the margin, the reduced minimum still holds
-    assert not judged(fit_gain=0.5, gain=STRONG_MIN_GAIN - 1e-3, bar_members=members).significant
-    # without members there is no bar to be far beyond
-    assert judged(fit_gain=0.5, gain=0.06, bar_members=[]).min_gain == MIN_GAIN
 
 
 def _named(monkeypatch, values: dict):
@@ -172,8 +140,7 @@ def test_an_effect_whose_every_parameter_interval_holds_its_null_is_not_named(mo
 def test_a_verdict_says_which_effect_could_not_be_told_from_no_effect(by_label):
     d = by_label({"nominal": np.full(20, 10.0), "recal": np.full(20, 1.5)})
     refused = [NamedParam("b", "b_0", 0.15, 0.1, 0.0, 0.0, -1.0, 1.0, 0.0)]
-    v = d._result(Split([], [], []), _fit("recal"), _fit("recal"), [], [], [], [], [], [], refused, 0.0,
-                  min_gain=MIN_GAIN).verdict
+    v = d._result(Split([], [], []), _fit("recal"), _fit("recal"), [], [], [], [], [], [], refused, 0.0).verdict
     assert v.status == "no_gap" and v.effects == [] and v.indistinct == ["b"] and v.indistinct_params == refused
     assert "b won the selection" in v.reason and "holds its null" in v.reason
 

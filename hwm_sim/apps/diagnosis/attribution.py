@@ -12,11 +12,9 @@
    on the others, linearised: :func:`cross_validated_residual`).  Significant when, after a
    Holm correction over the candidates, both the fit-run and the validation improvement over
    the baseline pass an F test, the validation gap shrinks by at least ``MIN_GAIN`` beyond the
-   baseline's (``STRONG_MIN_GAIN`` for a candidate whose fit-run gain is ``STRONG_FIT_MARGIN``
-   times its model-form bar: :attr:`Candidate.min_gain`), and the fit-run gain beats what the
-   candidate gains on model form alone (:meth:`Diagnosis._model_form_gains`,
-   :func:`model_form_bar`), both gains taken with the declared model form as a covariance
-   (:class:`~.tolerance.Whitening`).  An effect whose fitted
+   baseline's, and the fit-run gain beats what the candidate gains on model form alone
+   (:meth:`Diagnosis._model_form_gains`, :func:`model_form_bar`), both gains taken with the
+   declared model form as a covariance (:class:`~.tolerance.Whitening`).  An effect whose fitted
    parameters sit at their null is never named.  Candidates whose validation fit cannot be
    told from the best-ranked one's (F test at ``AMBIGUITY_P``) are reported together as
    ambiguous, and the one of them with the fewest parameters is named
@@ -32,8 +30,8 @@
    them (:meth:`Diagnosis._named_params`).  An effect whose every parameter interval holds
    its null is not named (:meth:`Diagnosis._named`).  The test runs then give the reported
    before/after and the verdict status (:class:`Verdict`); they confirm the selection or
-   refute it (effects that do not shrink the test-run gap beyond recalibration by the gain
-   selection demanded of them are not named), never make it.
+   refute it (effects that do not shrink the test-run gap beyond recalibration by ``MIN_GAIN``
+   are not named), never make it.
 """
 from __future__ import annotations
 
@@ -67,12 +65,6 @@ from hwm_sim.core.batch import run_batch
 
 ALPHA = 0.01
 MIN_GAIN = 0.10
-# A candidate whose fit-run gain is at least STRONG_FIT_MARGIN times its model-form bar has
-# shown on the fit runs that model form alone cannot give it that gain; the validation and test
-# runs then only confirm that it carries over, from STRONG_MIN_GAIN.  A small true effect gains
-# little of a residual that model form dominates (docs/diagnosis.md 3c, step 3).
-STRONG_FIT_MARGIN = 3.0
-STRONG_MIN_GAIN = 0.05
 AMBIGUITY_P = 0.05
 POLISH = 2
 POLISH_EVALUATIONS = 16
@@ -239,11 +231,11 @@ def second_tries(ranked: list[Candidate], best: Candidate, ambiguous: list[str])
     return [s.name for s in ranked if s is not best and s.name not in ambiguous and math.isfinite(s.val_gap)]
 
 
-def _why_none(rejected: list[str], test_gain: float, min_gain: float, indistinct: list[str]) -> str:
+def _why_none(rejected: list[str], test_gain: float, indistinct: list[str]) -> str:
     """Why a verdict names no effect, in the words of the report."""
     if rejected:
         return (f"{' + '.join(rejected)} won on the validation runs but shrink the test-run gap beyond "
-                f"recalibration by {100 * test_gain:.0f} % (named from {100 * min_gain:.0f} %), so no effect is named")
+                f"recalibration by {100 * test_gain:.0f} % (named from {100 * MIN_GAIN:.0f} %), so no effect is named")
     if indistinct:
         return (f"{' + '.join(indistinct)} won the selection, but every parameter interval of {indistinct[0]} "
                 f"(+- {INTERVAL_SE:g} standard errors) holds its null, so no effect is named")
@@ -271,14 +263,6 @@ class Candidate:
     model_form_bar: float = math.inf  # what fit_gain must beat (:func:`model_form_bar`)
     p_adjusted: float = 1.0
     significant: bool = False
-
-    @property
-    def min_gain(self) -> float:
-        """The validation gain it must reach to be significant (and the selection's test-run gain
-        to be confirmed): ``STRONG_MIN_GAIN`` once its fit-run gain is ``STRONG_FIT_MARGIN``
-        times its model-form bar, else ``MIN_GAIN``."""
-        strong = 0.0 < self.model_form_bar and self.fit_gain >= STRONG_FIT_MARGIN * self.model_form_bar
-        return STRONG_MIN_GAIN if strong else MIN_GAIN
 
     @property
     def model_form_gain(self) -> float:
@@ -366,7 +350,6 @@ class Verdict:
     residual: list[dict]              # where the test residual after the effects lies
     not_confirmed: list[str]          # selected on the validation runs, refuted by the test runs
     selection_test_gain: float        # 1 - tolerance gap with the selected effects / recalibrated only
-    selection_min_gain: float         # what selection_test_gain must reach: the selected effects' min_gain
     # parameters of the effects selected but not named: every parameter's interval holds its null
     indistinct_params: list[NamedParam]
 
@@ -576,7 +559,7 @@ class Diagnosis:
         for s, p in zip(scored, adjusted):
             s.p_adjusted = p
             s.model_form_bar = model_form_bar(s.model_form_gains, len(scored))
-            s.significant = bool(p < ALPHA and s.gain >= s.min_gain and not s.at_null
+            s.significant = bool(p < ALPHA and s.gain >= MIN_GAIN and not s.at_null
                                  and s.fit_gain > s.model_form_bar)
 
     def _polish(self, scored: list[Candidate], ref_fit: Fit, ref_val: np.ndarray,
@@ -663,17 +646,16 @@ class Diagnosis:
         ranked = sorted(scored, key=lambda s: s.cv_gap)
         for s in ranked:
             self.log(f"  {s.name:<22} cross-validated gap {s.cv_gap:.3g}  validation gap {s.val_gap:.3g}  "
-                     f"gain {s.gain:.2f} (needs {s.min_gain:.2f})  p {s.p_adjusted:.2g}  fit-run gain "
+                     f"p {s.p_adjusted:.2g}  fit-run gain "
                      f"{s.fit_gain:.2f} (model form alone up to {s.model_form_gain:.2f}, bar {s.model_form_bar:.2f})"
                      f"{'  significant' if s.significant else ''}{'  (at its null)' if s.at_null else ''}")
         val_threshold = self.val_threshold = self.tolerance.threshold(self.t_val)
         selected, ambiguous, second_ambiguous, second = [], [], [], []
-        min_gains: dict[str, float] = {}   # what selection demanded of each selected effect
         best_fit: Fit | None = None        # the first effect's fit, polished once more for a second
         significant = [s for s in ranked if s.significant]
         if significant:
             best, ambiguous = self._simplest(significant[0], ranked)
-            selected, min_gains[best.name] = [best.name], best.min_gain
+            selected = [best.name]
             tries = second_tries(ranked, best, ambiguous)
             self.log(f"validation gap left by {best.name}: {best.val_gap:.3g}, statistic "
                      f"{statistic(self.t_val, best.r_val):.3g} (explained below {val_threshold:.3g})")
@@ -683,7 +665,6 @@ class Diagnosis:
                 if chosen:
                     added, second_ambiguous = self._simplest(chosen[0], second)
                     selected.append(added.name)
-                    min_gains[added.name] = added.min_gain
         fits = {s.effects: s.fit for s in [*scored, *second]}
         if best_fit is not None:
             fits[(selected[0],)] = best_fit
@@ -692,8 +673,7 @@ class Diagnosis:
             selected, second_ambiguous = kept, []
             ambiguous = ambiguous if kept else []
         return self._result(split, recal_final, final_fit, ranked, second, selected, ambiguous, second_ambiguous,
-                            params, refused, t_start,
-                            min_gain=max((min_gains[e] for e in selected), default=MIN_GAIN))
+                            params, refused, t_start)
 
     def _named(self, recal_fit: Fit, fits: dict, selected: list[str]
                ) -> tuple[Fit, Fit, list[str], list[NamedParam], list[NamedParam]]:
@@ -722,7 +702,7 @@ class Diagnosis:
         return self.mapper(lambda spec: self._fit(self.t_train, spec, polish=True), specs)
 
     def _result(self, split, recal_fit, final_fit, ranked, second, selected, ambiguous, second_ambiguous,
-                params, refused, t_start, *, min_gain: float) -> Result:
+                params, refused, t_start) -> Result:
         t_test = self.t_test
         nominal_test, recal_test, final_test = (evaluate(self.replayer, t_test, parts, self.workers)
                                                 for parts in ([], recal_fit.parts, final_fit.parts))
@@ -730,10 +710,9 @@ class Diagnosis:
         tol_recal = gap(recal_test)
         gain = 1.0 - gap(final_test) / max(tol_recal, 1e-300)
         # the test runs confirm or refute the selection, they never make it: effects that do not
-        # shrink the test-run gap beyond recalibration as much as selection demanded of them on
-        # the validation runs (``min_gain``) are not named, and the calibrated model is the
-        # recalibrated one
-        rejected = list(selected) if selected and not gain >= min_gain else []
+        # shrink the test-run gap beyond recalibration as much as selection demanded on the
+        # validation runs are not named, and the calibrated model is the recalibrated one
+        rejected = list(selected) if selected and not gain >= MIN_GAIN else []
         if rejected:
             selected, ambiguous, second_ambiguous, params = [], [], [], []
             final_fit, final_test = recal_fit, recal_test
@@ -746,7 +725,7 @@ class Diagnosis:
         stat_recal, stat_after = statistic(t_test, recal_test), statistic(t_test, final_test)
         residual = localise(t_test, final_test)
         where = ", ".join(f"{e['name']} ({100 * e['share']:.0f} %)" for e in residual if e["by"] == "channel")
-        why_none = _why_none(rejected, gain, min_gain, _effects_of(refused))
+        why_none = _why_none(rejected, gain, _effects_of(refused))
         if not selected:
             if stat_recal <= threshold:
                 status, reason = "no_gap", (f"{why_none}; the recalibrated nominal model is within noise and the "
@@ -767,7 +746,7 @@ class Diagnosis:
                 f"does not explain the rest")
         verdict = Verdict(status, reason, selected, ambiguous, second_ambiguous, params, before, recal_gap, after,
                           tol_recal, tol_after, stat_recal, stat_after, threshold, residual, rejected, gain,
-                          min_gain, refused)
+                          refused)
         self.log(f"verdict: {status}: {reason}")
         return Result(split, self.tolerance, self.whiten, self.t_map, nominal_map, final_map, t_test, self.t_test_all,
                       nominal_test, recal_test, final_test, nominal_all, final_all, recal_fit, final_fit,

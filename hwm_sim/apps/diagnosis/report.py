@@ -89,13 +89,12 @@ def build_report(res, loaded, effects: dict, dataset: str, config: str, calibrat
             "gain_over_recalibration": s.gain, "significant": s.significant, "at_null": s.at_null,
             "p_value": s.p_adjusted, "p_train": s.p_fit, "p_heldout": s.p_val,
             "fit_gain": s.fit_gain, "model_form_gain": s.model_form_gain, "model_form_bar": s.model_form_bar,
-            "model_form_gains": s.model_form_gains.tolist(), "min_gain": s.min_gain,
+            "model_form_gains": s.model_form_gains.tolist(),
         })
     second = [{"effects": list(s.effects), "heldout_gap": s.val_gap, "cross_validated_gap": s.cv_gap,
                "significant": s.significant,
                "p_value": s.p_adjusted, "gain_over_first": s.gain, "fit_gain": s.fit_gain,
-               "model_form_gain": s.model_form_gain, "model_form_bar": s.model_form_bar,
-               "min_gain": s.min_gain} for s in res.second]
+               "model_form_gain": s.model_form_gain, "model_form_bar": s.model_form_bar} for s in res.second]
     recal_params, recal_errs = _params(res.recal_fit, "recalibration")
     nominal_entries = _map_entries(res.map_target, res.nominal_map)
     t = res.test_target
@@ -153,7 +152,6 @@ def build_report(res, loaded, effects: dict, dataset: str, config: str, calibrat
             "not_confirmed": v.not_confirmed, "indistinct_from_null": v.indistinct,
             "indistinct_params": refused,
             "selection_test_gain": v.selection_test_gain,
-            "selection_min_gain": v.selection_min_gain,
             "params": {e: d["params"] for e, d in by_effect.items()},
             "param_stderr": {e: d["stderr"] for e, d in by_effect.items()},
             "param_stderr_parts": {e: d["parts"] for e, d in by_effect.items()},
@@ -263,15 +261,14 @@ def report_md(rep: dict, plots: list[str]) -> str:
             if cal["not_expressed"] else "") + "."]
     lines += ["", "## Candidates (fitted on the fit runs with the recalibration, scored on the validation runs, "
               "ranked by the cross-validated gap over every training run)", "",
-              "| effect | cross-validated gap | validation tolerance gap (16-84 %) | "
-              "gain over recalibration (needed) | fit-run gain, generalised (model form alone: largest, bar) | "
-              "p (Holm) | significant | params |",
+              "| effect | cross-validated gap | validation tolerance gap (16-84 %) | gain over recalibration | "
+              "fit-run gain, generalised (model form alone: largest, bar) | p (Holm) | significant | params |",
               "|---|---:|---:|---:|---:|---:|---|---|"]
     for c in rep["candidates"]:
         lo, hi = c["heldout_gap_band"]
         lines.append(f"| {c['effect']} | {_fmt(c['cross_validated_gap'])} | {_fmt(c['heldout_gap'])} "
                      f"({_fmt(lo)}-{_fmt(hi)}) | "
-                     f"{_fmt(c['gain_over_recalibration'])} ({_fmt(c['min_gain'])}) | {_fmt(c['fit_gain'])} "
+                     f"{_fmt(c['gain_over_recalibration'])} | {_fmt(c['fit_gain'])} "
                      f"({_fmt(c['model_form_gain'])}, {_fmt(c['model_form_bar'])}) | "
                      f"{c['p_value']:.2g} | "
                      f"{'yes' if c['significant'] else ('no (at its null)' if c['at_null'] else 'no')} | "
