@@ -360,8 +360,7 @@ class Verdict:
 
 
 class BaselineGaps(NamedTuple):
-    """What the candidates are measured against (noise + tolerance units), named as in
-    :class:`Result`, which takes them in this order."""
+    """What the candidates are measured against (noise + tolerance units)."""
     nominal_val_gap: float           # validation runs
     recal_val_gap: float
     recal_cv_gap: float              # training runs, each predicted by the fit on the others
@@ -385,9 +384,7 @@ class Result:
     final_test_all: np.ndarray
     recal_fit: Fit
     final_fit: Fit
-    nominal_val_gap: float           # validation runs, noise + tolerance units
-    recal_val_gap: float
-    recal_cv_gap: float              # training runs, each predicted by the fit on the others
+    baseline: BaselineGaps
     val_threshold: float
     scored: list[Candidate]
     second: list[Candidate]
@@ -750,7 +747,7 @@ class Diagnosis:
         self.log(f"verdict: {status}: {reason}")
         return Result(split, self.tolerance, self.whiten, self.t_map, nominal_map, final_map, t_test, self.t_test_all,
                       nominal_test, recal_test, final_test, nominal_all, final_all, recal_fit, final_fit,
-                      *self.val_gaps, self.val_threshold, ranked,
+                      self.val_gaps, self.val_threshold, ranked,
                       second, verdict, {s.name: _bootstrap_gap(s.r_val) for s in ranked}, split.notes,
                       self.replayer.simulations, time.perf_counter() - t_start)
 

@@ -85,7 +85,8 @@ def build_report(res, loaded, effects: dict, dataset: str, config: str, calibrat
         candidates.append({
             "effect": s.name, "params": params, "param_stderr": errs,
             "heldout_gap": s.val_gap, "heldout_gap_band": [lo, hi], "cross_validated_gap": s.cv_gap,
-            "shrink": 1.0 - s.val_gap / res.nominal_val_gap if res.nominal_val_gap else math.nan,
+            "shrink": (1.0 - s.val_gap / res.baseline.nominal_val_gap if res.baseline.nominal_val_gap
+                       else math.nan),
             "gain_over_recalibration": s.gain, "significant": s.significant, "at_null": s.at_null,
             "p_value": s.p_adjusted, "p_train": s.p_fit, "p_heldout": s.p_val,
             "fit_gain": s.fit_gain, "model_form_gain": s.model_form_gain, "model_form_bar": s.model_form_bar,
@@ -141,8 +142,8 @@ def build_report(res, loaded, effects: dict, dataset: str, config: str, calibrat
         "localization_total": len(nominal_entries),
         "localization_after": _map_entries(res.map_target, res.final_map)[:20],
         "recalibration": {"params": recal_params, "param_stderr": recal_errs, "heldout_gap": v.gap_recalibrated},
-        "validation": {"nominal_gap": res.nominal_val_gap, "recalibrated_gap": res.recal_val_gap,
-                       "recalibrated_cross_validated_gap": res.recal_cv_gap,
+        "validation": {"nominal_gap": res.baseline.nominal_val_gap, "recalibrated_gap": res.baseline.recal_val_gap,
+                       "recalibrated_cross_validated_gap": res.baseline.recal_cv_gap,
                        "threshold": res.val_threshold},
         "candidates": candidates,
         "second_effect": second,
