@@ -51,14 +51,15 @@ def test_known_effect_is_named_explained_and_its_test_gap_shrinks(with_effect):
     assert fitted == pytest.approx(60.0, rel=0.25) and lo <= 60.0 <= hi and lo > 0.0
     assert v["param_stderr"]["damper_drift"]["viscous_shift_N_s_m"] > 0
     top = rep["candidates"][0]
-    assert top["effect"] == "damper_drift" and top["significant"]
+    assert top["effect"] == "damper_drift" and top["significant"] and top["fails"] == []
 
 
 def test_null_data_set_claims_nothing_and_says_no_gap(null):
     _, rep, _ = null
     v = rep["verdict"]
     assert v["effects"] == [] and v["status"] == "no_gap"
-    assert not any(c["significant"] for c in rep["candidates"])
+    assert not any(c["significant"] for c in rep["candidates"]) and all(c["fails"] for c in rep["candidates"])
+    assert f"the best ranked, {rep['candidates'][0]['effect']}, fails on " in v["reason"]
     # the nuisance tolerances are the recalibration's job, and it closes the gap to the noise
     assert v["heldout_gap_recalibrated_only"] < 3.0
 

@@ -31,6 +31,30 @@ def test_the_model_form_bar_rises_with_the_candidates_judged_together():
     assert model_form_bar(np.zeros(0), 9) == 0.0
 
 
+
+def _judged(p: float, gain: float, at_null: bool = False, fit_gain: float = 0.5):
+    """A candidate of validation gain ``gain`` and fit-run gain ``fit_gain`` (model form alone
+    gains it 0.1), judged alone with raw p value ``p``."""
+    c = attribution.Candidate(("x",), None, 1, np.ones(4), p, p, 1.0, gain, at_null, fit_gain, np.full(24, 0.1),
+                              1.0, None)
+    Diagnosis._judge([c])
+    return c
+
+
+def test_a_candidate_says_which_tests_of_significance_it_fails():
+    assert _judged(1e-6, 0.3).fails == () and _judged(1e-6, 0.3).significant
+    only_gain = _judged(1e-6, MIN_GAIN / 2)
+    assert only_gain.fails == ("min_gain",) and not only_gain.significant
+    assert "validation gain 5.0 % (named from 10 %)" == only_gain.shortfall
+    every = _judged(0.5, 0.0, at_null=True, fit_gain=0.05)
+    assert every.fails == ("p_value", "min_gain", "at_null", "model_form")
+    assert "fit-run gain 0.05, not above what model form alone gives it (0.1)" in every.shortfall
+    # a verdict that names nothing says how near the best-ranked candidate came
+    why = attribution._why_none([], 0.0, [], only_gain)
+    assert why == ("no candidate effect is significant (the best ranked, x, fails on validation gain 5.0 % "
+                   "(named from 10 %))")
+
+
 class _Target:
     """Two channels of one test run, noise floor 1, tolerance 0."""
 
@@ -193,7 +217,7 @@ def _candidate(name: str, n_params: int, chi2_val: float, significant: bool = Tr
     r_val = np.full(100, math.sqrt(chi2_val / 100))
     c = attribution.Candidate((name,), None, n_params, r_val, 0.0, 0.0, math.sqrt(chi2_val), 0.5, False, 0.5,
                               np.zeros(0), math.sqrt(chi2_val), None)
-    c.significant = significant
+    c.fails = () if significant else ("p_value",)
     return c
 
 

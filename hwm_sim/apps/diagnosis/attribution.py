@@ -76,6 +76,9 @@ INTERVAL_SE = 2.0
 # family-wise chance that some candidate beats the model-form gate on pure model form
 MODEL_FORM_ALPHA = 0.05
 STATUSES = ("no_gap", "explained", "partially_explained", "unexplained")
+# the tests of significance (3c step 3 of docs/diagnosis.md) a candidate can fail, as report.json
+# names them and as report.md words them
+FAILS = {"p_value": "p", "min_gain": "validation gain", "at_null": "at its null", "model_form": "model-form bar"}
 
 
 def gap(r: np.ndarray) -> float:
@@ -231,15 +234,18 @@ def second_tries(ranked: list[Candidate], best: Candidate, ambiguous: list[str])
     return [s.name for s in ranked if s is not best and s.name not in ambiguous and math.isfinite(s.val_gap)]
 
 
-def _why_none(rejected: list[str], test_gain: float, indistinct: list[str]) -> str:
-    """Why a verdict names no effect, in the words of the report."""
+def _why_none(rejected: list[str], test_gain: float, indistinct: list[str], best: Candidate | None) -> str:
+    """Why a verdict names no effect, in the words of the report; ``best``: the best-ranked
+    candidate, whose shortfall says how near the data came to naming one."""
     if rejected:
         return (f"{' + '.join(rejected)} won on the validation runs but shrink the test-run gap beyond "
                 f"recalibration by {100 * test_gain:.0f} % (named from {100 * MIN_GAIN:.0f} %), so no effect is named")
     if indistinct:
         return (f"{' + '.join(indistinct)} won the selection, but every parameter interval of {indistinct[0]} "
                 f"(+- {INTERVAL_SE:g} standard errors) holds its null, so no effect is named")
-    return "no candidate effect is significant"
+    if best is None:
+        return "no candidate effect is significant"
+    return f"no candidate effect is significant (the best ranked, {best.name}, fails on {best.shortfall})"
 
 
 @dataclass
@@ -262,7 +268,22 @@ class Candidate:
     jac_val: np.ndarray | None       # its Jacobian on the validation runs (None without a separate one)
     model_form_bar: float = math.inf  # what fit_gain must beat (:func:`model_form_bar`)
     p_adjusted: float = 1.0
-    significant: bool = False
+    fails: tuple[str, ...] = ("unjudged",)   # the keys of FAILS it does not pass (:meth:`Diagnosis._judge`)
+
+    @property
+    def significant(self) -> bool:
+        return not self.fails
+
+    @property
+    def shortfall(self) -> str:
+        """The tests it fails, in the words of the report."""
+        words = {"p_value": f"p {self.p_adjusted:.2g} after Holm's correction (significant below {ALPHA:g})",
+                 "min_gain": f"validation gain {100 * self.gain:.1f} % (named from {100 * MIN_GAIN:.0f} %)",
+                 "at_null": "its parameters at their null",
+                 "model_form": (f"fit-run gain {self.fit_gain:.3g}, not above what model form alone gives it "
+                                f"({self.model_form_bar:.3g})"),
+                 "unjudged": "not judged"}
+        return "; ".join(words[k] for k in self.fails)
 
     @property
     def model_form_gain(self) -> float:
@@ -556,8 +577,9 @@ class Diagnosis:
         for s, p in zip(scored, adjusted):
             s.p_adjusted = p
             s.model_form_bar = model_form_bar(s.model_form_gains, len(scored))
-            s.significant = bool(p < ALPHA and s.gain >= MIN_GAIN and not s.at_null
-                                 and s.fit_gain > s.model_form_bar)
+            passed = {"p_value": p < ALPHA, "min_gain": s.gain >= MIN_GAIN, "at_null": not s.at_null,
+                      "model_form": s.fit_gain > s.model_form_bar}
+            s.fails = tuple(k for k in FAILS if not passed[k])
 
     def _polish(self, scored: list[Candidate], ref_fit: Fit, ref_val: np.ndarray,
                 ref_jac_val: np.ndarray | None) -> list[Candidate]:
@@ -722,7 +744,7 @@ class Diagnosis:
         stat_recal, stat_after = statistic(t_test, recal_test), statistic(t_test, final_test)
         residual = localise(t_test, final_test)
         where = ", ".join(f"{e['name']} ({100 * e['share']:.0f} %)" for e in residual if e["by"] == "channel")
-        why_none = _why_none(rejected, gain, _effects_of(refused))
+        why_none = _why_none(rejected, gain, _effects_of(refused), ranked[0] if ranked else None)
         if not selected:
             if stat_recal <= threshold:
                 status, reason = "no_gap", (f"{why_none}; the recalibrated nominal model is within noise and the "

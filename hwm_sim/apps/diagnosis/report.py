@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hwm_sim.apps.diagnosis.attribution import per_channel
+from hwm_sim.apps.diagnosis.attribution import FAILS, per_channel
 
 SCHEMA = "hwm-gap/2"
 LOCALIZATION_LISTED = 100
@@ -75,6 +75,11 @@ def table_3_2(res) -> list[dict]:
     return rows
 
 
+def _failed(candidate: dict) -> str:
+    """The significance tests a report.json candidate fails, as the report words them."""
+    return ", ".join(FAILS[k] for k in candidate["fails"])
+
+
 def build_report(res, loaded, effects: dict, dataset: str, config: str, calibrated: dict | None = None) -> dict:
     """report.json's content from a :class:`~.attribution.Result`."""
     v = res.verdict
@@ -87,13 +92,14 @@ def build_report(res, loaded, effects: dict, dataset: str, config: str, calibrat
             "heldout_gap": s.val_gap, "heldout_gap_band": [lo, hi], "cross_validated_gap": s.cv_gap,
             "shrink": (1.0 - s.val_gap / res.baseline.nominal_val_gap if res.baseline.nominal_val_gap
                        else math.nan),
-            "gain_over_recalibration": s.gain, "significant": s.significant, "at_null": s.at_null,
+            "gain_over_recalibration": s.gain, "significant": s.significant, "fails": list(s.fails),
+            "at_null": s.at_null,
             "p_value": s.p_adjusted, "p_train": s.p_fit, "p_heldout": s.p_val,
             "fit_gain": s.fit_gain, "model_form_gain": s.model_form_gain, "model_form_bar": s.model_form_bar,
             "model_form_gains": s.model_form_gains.tolist(),
         })
     second = [{"effects": list(s.effects), "heldout_gap": s.val_gap, "cross_validated_gap": s.cv_gap,
-               "significant": s.significant,
+               "significant": s.significant, "fails": list(s.fails),
                "p_value": s.p_adjusted, "gain_over_first": s.gain, "fit_gain": s.fit_gain,
                "model_form_gain": s.model_form_gain, "model_form_bar": s.model_form_bar} for s in res.second]
     recal_params, recal_errs = _params(res.recal_fit, "recalibration")
@@ -272,7 +278,7 @@ def report_md(rep: dict, plots: list[str]) -> str:
                      f"{_fmt(c['gain_over_recalibration'])} | {_fmt(c['fit_gain'])} "
                      f"({_fmt(c['model_form_gain'])}, {_fmt(c['model_form_bar'])}) | "
                      f"{c['p_value']:.2g} | "
-                     f"{'yes' if c['significant'] else ('no (at its null)' if c['at_null'] else 'no')} | "
+                     f"{'yes' if c['significant'] else 'no: ' + _failed(c)} | "
                      + ", ".join(f"{k}={_fmt(x)}" for k, x in c["params"].items()) + " |")
     if rep["second_effect"]:
         lines += ["", "Second effect on top of the first:", ""]
@@ -281,7 +287,7 @@ def report_md(rep: dict, plots: list[str]) -> str:
                          f"validation tolerance gap {_fmt(s['heldout_gap'])}, "
                          f"fit-run gain {_fmt(s['fit_gain'])} (model form alone up to "
                          f"{_fmt(s['model_form_gain'])}, bar {_fmt(s['model_form_bar'])}), "
-                         f"p {s['p_value']:.2g}{', significant' if s['significant'] else ''}")
+                         f"p {s['p_value']:.2g}, " + ("significant" if s["significant"] else "fails on " + _failed(s)))
     lines += ["", f"## Where: the nominal model's gap map (top 15 of {rep['localization_total']})", "",
               "| run | regime | channel | feature | gap | rig | sim |", "|---|---|---|---|---:|---:|---:|"]
     for e in rep["localization"][:15]:
