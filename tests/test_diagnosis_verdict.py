@@ -31,7 +31,6 @@ def test_the_model_form_bar_rises_with_the_candidates_judged_together():
     assert model_form_bar(np.zeros(0), 9) == 0.0
 
 
-
 def _judged(p: float, gain: float, at_null: bool = False, fit_gain: float = 0.5):
     """A candidate of validation gain ``gain`` and fit-run gain ``fit_gain`` (model form alone
     gains it 0.1), judged alone with raw p value ``p``."""
