@@ -166,3 +166,15 @@ def test_report_md_gives_the_parameters_of_an_effect_not_named_for_its_intervals
     lines = report_md(rep, []).splitlines()
     assert ("- `damper_drift` (not named): viscous_shift_N_s_m = 32.6 +- 17.4 (of which model form 15.6), "
             "interval [-2.2, 67.4]") in lines
+
+
+def test_report_md_says_which_second_effect_the_test_runs_took_back(with_effect):
+    _, _, case = with_effect
+    rep = json.loads((case / "report" / "report.json").read_text())
+    assert rep["verdict"]["not_confirmed"] == [] and rep["verdict"]["second_test_gain"] is None
+    first = rep["verdict"]["effects"][0]
+    rep["verdict"]["not_confirmed"] = ["mass_error"]
+    lines = report_md(rep, []).splitlines()
+    assert (f"**Not named**: mass_error was added on the validation runs, but the test runs do not confirm it "
+            f"beyond {first} alone (see the reason above).") in lines
+    assert not any(s.startswith("**No effect named") for s in lines)

@@ -129,6 +129,44 @@ def test_an_effect_the_test_runs_confirm_is_named(by_label):
     assert v.status == "partially_explained" and v.effects == ["door_gasket"]
 
 
+def _pair_verdict(d: Diagnosis):
+    """The verdict on door_gasket + cabinet_compliance selected on the validation runs, the
+    residual of door_gasket alone labelled "first"."""
+    d._named_params = lambda f, selected: []
+    split = Split([], [], [])
+    return d._result(split, _fit("recal"), _fit("final"), [], [], ["door_gasket", "cabinet_compliance"], [], [],
+                     [], [], 0.0, lambda: _fit("first")).verdict
+
+
+def test_a_second_effect_must_earn_its_place_on_the_test_runs_beyond_the_first_alone(by_label):
+    # together they shrink the test gap by 52 % beyond recalibration, but 50 % of it is the first's
+    barely = np.full(20, 2.5 * (1 - MIN_GAIN / 2))
+    d = by_label({"nominal": np.full(20, 10.0), "recal": np.full(20, 5.0), "first": np.full(20, 2.5),
+                  "final": barely})
+    v = _pair_verdict(d)
+    assert v.effects == ["door_gasket"] and v.not_confirmed == ["cabinet_compliance"]
+    assert v.second_test_gain == pytest.approx(MIN_GAIN / 2)
+    assert v.selection_test_gain == pytest.approx(0.5) and v.gap_after == 2.5
+    assert v.status == "partially_explained"
+    assert v.reason.startswith("cabinet_compliance, added on top of door_gasket on the validation runs, shrinks the "
+                               "test-run gap beyond door_gasket alone by 5 % (named from 10 %); door_gasket shrinks")
+    # a second effect that does earn it stays named
+    d = by_label({"nominal": np.full(20, 10.0), "recal": np.full(20, 5.0), "first": np.full(20, 2.5),
+                  "final": np.full(20, 1.0)})
+    v = _pair_verdict(d)
+    assert v.effects == ["door_gasket", "cabinet_compliance"] and v.not_confirmed == []
+    assert v.second_test_gain == pytest.approx(0.6) and v.status == "explained"
+
+
+def test_when_the_first_alone_is_refuted_too_nothing_is_named_and_both_are_listed(by_label):
+    d = by_label({"nominal": np.full(20, 10.0), "recal": np.full(20, 5.0), "first": np.full(20, 4.9),
+                  "final": np.full(20, 4.8)})
+    v = _pair_verdict(d)
+    assert v.effects == [] and v.not_confirmed == ["door_gasket", "cabinet_compliance"]
+    assert v.status == "unexplained" and "door_gasket won on the validation runs but shrinks" in v.reason
+    assert v.gap_after == v.gap_recalibrated
+
+
 def _named(monkeypatch, values: dict):
     """Diagnosis._named with training refits that keep their fit and parameters made by hand:
     ``values`` {effect: [(value, stderr), ...]}, null 0, range [-1, 1]."""

@@ -30,13 +30,15 @@
    them (:meth:`Diagnosis._named_params`).  An effect whose every parameter interval holds
    its null is not named (:meth:`Diagnosis._named`).  The test runs then give the reported
    before/after and the verdict status (:class:`Verdict`); they confirm the selection or
-   refute it (effects that do not shrink the test-run gap beyond recalibration by ``MIN_GAIN``
-   are not named), never make it.
+   take it back, last effect first, never make it: a second effect that does not shrink the
+   test-run gap beyond the first effect alone by ``MIN_GAIN`` is not named, and nor is an
+   effect (or pair) that does not shrink it beyond recalibration by as much.
 """
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -234,14 +236,23 @@ def second_tries(ranked: list[Candidate], best: Candidate, ambiguous: list[str])
     return [s.name for s in ranked if s is not best and s.name not in ambiguous and math.isfinite(s.val_gap)]
 
 
-def _why_none(rejected: list[str], test_gain: float, indistinct: list[str], best: Candidate | None) -> str:
+def _second_taken_back(first: str, second: str, second_gain: float) -> str:
+    return (f"{second}, added on top of {first} on the validation runs, shrinks the test-run gap beyond {first} "
+            f"alone by {100 * second_gain:.0f} % (named from {100 * MIN_GAIN:.0f} %)")
+
+
+def _why_none(rejected: list[str], test_gain: float, indistinct: list[str], best: Candidate | None,
+              second_note: str = "") -> str:
     """Why a verdict names no effect, in the words of the report; ``best``: the best-ranked
-    candidate, whose shortfall says how near the data came to naming one."""
+    candidate, whose shortfall says how near the data came to naming one; ``second_note``: why
+    the test runs took back a second effect first."""
+    lead = f"{second_note}; " if second_note else ""
     if rejected:
-        return (f"{' + '.join(rejected)} won on the validation runs but shrink the test-run gap beyond "
-                f"recalibration by {100 * test_gain:.0f} % (named from {100 * MIN_GAIN:.0f} %), so no effect is named")
+        return (f"{lead}{' + '.join(rejected)} won on the validation runs but "
+                f"{'shrinks' if len(rejected) == 1 else 'shrink'} the test-run gap beyond recalibration by "
+                f"{100 * test_gain:.0f} % (named from {100 * MIN_GAIN:.0f} %), so no effect is named")
     if indistinct:
-        return (f"{' + '.join(indistinct)} won the selection, but every parameter interval of {indistinct[0]} "
+        return (f"{lead}{' + '.join(indistinct)} won the selection, but every parameter interval of {indistinct[0]} "
                 f"(+- {INTERVAL_SE:g} standard errors) holds its null, so no effect is named")
     if best is None:
         return "no candidate effect is significant"
@@ -370,7 +381,8 @@ class Verdict:
     threshold: float                  # "explained" when the statistic is at most this
     residual: list[dict]              # where the test residual after the effects lies
     not_confirmed: list[str]          # selected on the validation runs, refuted by the test runs
-    selection_test_gain: float        # 1 - tolerance gap with the selected effects / recalibrated only
+    selection_test_gain: float        # 1 - tolerance gap with the effects judged last / recalibrated only
+    second_test_gain: float           # 1 - tolerance gap with both effects / the first alone; NaN: no second
     # parameters of the effects selected but not named: every parameter's interval holds its null
     indistinct_params: list[NamedParam]
 
@@ -691,8 +703,9 @@ class Diagnosis:
         if kept != selected:
             selected, second_ambiguous = kept, []
             ambiguous = ambiguous if kept else []
+        first_alone = (lambda first=selected[0]: self._first_alone(fits, first)) if len(selected) == 2 else None
         return self._result(split, recal_final, final_fit, ranked, second, selected, ambiguous, second_ambiguous,
-                            params, refused, t_start)
+                            params, refused, t_start, first_alone)
 
     def _named(self, recal_fit: Fit, fits: dict, selected: list[str]
                ) -> tuple[Fit, Fit, list[str], list[NamedParam], list[NamedParam]]:
@@ -709,9 +722,13 @@ class Diagnosis:
         kept = selected[:1] if selected[0] not in indistinct else []
         self.log(f"{' + '.join(indistinct)}: every parameter's interval holds its null, so "
                  f"{'only ' + kept[0] + ' is' if kept else 'no effect is'} named")
-        final_fit = self._on_train([fits[tuple(kept)]])[0] if kept else recal_final
+        final_fit = self._first_alone(fits, kept[0]) if kept else recal_final
         refused = [q for q in params if q.effect in indistinct]
         return recal_final, final_fit, kept, self._named_params(final_fit, kept), refused
+
+    def _first_alone(self, fits: dict, first: str) -> Fit:
+        """The first effect's fit without the second, refitted on every training run."""
+        return self._on_train([fits[(first,)]])[0]
 
     def _on_train(self, fits: list[Fit]) -> list[Fit]:
         """``fits`` refitted on every training run, each from where the fit runs left it."""
@@ -721,16 +738,31 @@ class Diagnosis:
         return self.mapper(lambda spec: self._fit(self.t_train, spec, polish=True), specs)
 
     def _result(self, split, recal_fit, final_fit, ranked, second, selected, ambiguous, second_ambiguous,
-                params, refused, t_start) -> Result:
+                params, refused, t_start, first_alone: Callable[[], Fit] | None = None) -> Result:
+        """The verdict on the test runs; ``first_alone`` gives the first of two selected effects
+        refitted on the training runs without the second."""
         t_test = self.t_test
         nominal_test, recal_test, final_test = (evaluate(self.replayer, t_test, parts, self.workers)
                                                 for parts in ([], recal_fit.parts, final_fit.parts))
         threshold = self.tolerance.threshold(t_test)
         tol_recal = gap(recal_test)
+        # the test runs confirm or take back the selection, last effect first, and never make it:
+        # a second effect earns its place on them beyond the first alone, as it had to on the
+        # validation runs, and what is left must shrink the test-run gap beyond recalibration as
+        # much as selection demanded; the calibrated model is what stays named
+        taken_back: list[str] = []
+        second_gain, second_note = math.nan, ""
+        if len(selected) == 2 and first_alone is not None:
+            first_fit = first_alone()
+            first_test = evaluate(self.replayer, t_test, first_fit.parts, self.workers)
+            second_gain = 1.0 - gap(final_test) / max(gap(first_test), 1e-300)
+            if not second_gain >= MIN_GAIN:
+                second_note = _second_taken_back(selected[0], selected[1], second_gain)
+                self.log(f"test runs: {second_note}, so it is not named")
+                taken_back, selected, second_ambiguous = selected[1:], selected[:1], []
+                final_fit, final_test = first_fit, first_test
+                params = self._named_params(first_fit, selected)
         gain = 1.0 - gap(final_test) / max(tol_recal, 1e-300)
-        # the test runs confirm or refute the selection, they never make it: effects that do not
-        # shrink the test-run gap beyond recalibration as much as selection demanded on the
-        # validation runs are not named, and the calibrated model is the recalibrated one
         rejected = list(selected) if selected and not gain >= MIN_GAIN else []
         if rejected:
             selected, ambiguous, second_ambiguous, params = [], [], [], []
@@ -744,7 +776,8 @@ class Diagnosis:
         stat_recal, stat_after = statistic(t_test, recal_test), statistic(t_test, final_test)
         residual = localise(t_test, final_test)
         where = ", ".join(f"{e['name']} ({100 * e['share']:.0f} %)" for e in residual if e["by"] == "channel")
-        why_none = _why_none(rejected, gain, _effects_of(refused), ranked[0] if ranked else None)
+        why_none = _why_none(rejected, gain, _effects_of(refused), ranked[0] if ranked else None, second_note)
+        lead = f"{second_note}; " if second_note else ""
         if not selected:
             if stat_recal <= threshold:
                 status, reason = "no_gap", (f"{why_none}; the recalibrated nominal model is within noise and the "
@@ -756,16 +789,17 @@ class Diagnosis:
                     f"{stat_recal:.3g} (noise + tolerance units; explained below {threshold:.3g}) on the test runs, "
                     f"mostly in {where}: the effects library does not explain this gap")
         elif stat_after <= threshold:
-            status, reason = "explained", (f"with {' + '.join(selected)} the test-run residual is within noise and the "
-                                           f"declared model-form tolerance ({stat_after:.3g} <= {threshold:.3g})")
+            status, reason = "explained", (f"{lead}with {' + '.join(selected)} the test-run residual is within noise "
+                                           f"and the declared model-form tolerance ({stat_after:.3g} <= "
+                                           f"{threshold:.3g})")
         else:
             status, reason = "partially_explained", (
-                f"{' + '.join(selected)} shrink the test-run gap beyond recalibration by {100 * gain:.0f} %, but "
-                f"{stat_after:.3g} remains (explained below {threshold:.3g}), mostly in {where}: the effects library "
-                f"does not explain the rest")
+                f"{lead}{' + '.join(selected)} {'shrinks' if len(selected) == 1 else 'shrink'} the test-run gap "
+                f"beyond recalibration by {100 * gain:.0f} %, but {stat_after:.3g} remains (explained below "
+                f"{threshold:.3g}), mostly in {where}: the effects library does not explain the rest")
         verdict = Verdict(status, reason, selected, ambiguous, second_ambiguous, params, before, recal_gap, after,
-                          tol_recal, tol_after, stat_recal, stat_after, threshold, residual, rejected, gain,
-                          refused)
+                          tol_recal, tol_after, stat_recal, stat_after, threshold, residual, rejected + taken_back,
+                          gain, second_gain, refused)
         self.log(f"verdict: {status}: {reason}")
         return Result(split, self.tolerance, self.whiten, self.t_map, nominal_map, final_map, t_test, self.t_test_all,
                       nominal_test, recal_test, final_test, nominal_all, final_all, recal_fit, final_fit,

@@ -158,7 +158,7 @@ def build_report(res, loaded, effects: dict, dataset: str, config: str, calibrat
             "effects": v.effects, "ambiguous_with": v.ambiguous_with, "second_ambiguous_with": v.second_ambiguous_with,
             "not_confirmed": v.not_confirmed, "indistinct_from_null": v.indistinct,
             "indistinct_params": refused,
-            "selection_test_gain": v.selection_test_gain,
+            "selection_test_gain": v.selection_test_gain, "second_test_gain": v.second_test_gain,
             "params": {e: d["params"] for e, d in by_effect.items()},
             "param_stderr": {e: d["stderr"] for e, d in by_effect.items()},
             "param_stderr_parts": {e: d["parts"] for e, d in by_effect.items()},
@@ -232,7 +232,10 @@ def report_md(rep: dict, plots: list[str]) -> str:
                 f"{k} = {_fmt(x)} +- {_fmt(d['stderr'][k])} (of which model form {_fmt(d['parts'][k]['model_form'])}"
                 f"), interval [{_fmt(d['interval'][k][0])}, {_fmt(d['interval'][k][1])}]"
                 for k, x in d["params"].items()))
-    if v["not_confirmed"]:
+    if v["not_confirmed"] and v["effects"]:
+        lines.append(f"**Not named**: {', '.join(v['not_confirmed'])} was added on the validation runs, but the "
+                     f"test runs do not confirm it beyond {v['effects'][0]} alone (see the reason above).")
+    elif v["not_confirmed"]:
         lines.append(f"**No effect named**: {', '.join(v['not_confirmed'])} won on the validation runs but the "
                      "test runs do not confirm it (see the reason above).")
     elif not v["effects"] and not v["indistinct_from_null"]:
