@@ -242,11 +242,10 @@ def _second_taken_back(first: str, second: str, second_gain: float) -> str:
 
 
 def _why_none(rejected: list[str], test_gain: float, indistinct: list[str], best: Candidate | None,
-              second_note: str = "") -> str:
+              lead: str = "") -> str:
     """Why a verdict names no effect, in the words of the report; ``best``: the best-ranked
-    candidate, whose shortfall says how near the data came to naming one; ``second_note``: why
-    the test runs took back a second effect first."""
-    lead = f"{second_note}; " if second_note else ""
+    candidate, whose shortfall says how near the data came to naming one; ``lead``: why the
+    test runs took back a second effect first, ending in "; " (or empty)."""
     if rejected:
         return (f"{lead}{' + '.join(rejected)} won on the validation runs but "
                 f"{'shrinks' if len(rejected) == 1 else 'shrink'} the test-run gap beyond recalibration by "
@@ -776,8 +775,8 @@ class Diagnosis:
         stat_recal, stat_after = statistic(t_test, recal_test), statistic(t_test, final_test)
         residual = localise(t_test, final_test)
         where = ", ".join(f"{e['name']} ({100 * e['share']:.0f} %)" for e in residual if e["by"] == "channel")
-        why_none = _why_none(rejected, gain, _effects_of(refused), ranked[0] if ranked else None, second_note)
         lead = f"{second_note}; " if second_note else ""
+        why_none = _why_none(rejected, gain, _effects_of(refused), ranked[0] if ranked else None, lead)
         if not selected:
             if stat_recal <= threshold:
                 status, reason = "no_gap", (f"{why_none}; the recalibrated nominal model is within noise and the "
