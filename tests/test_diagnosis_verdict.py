@@ -83,6 +83,8 @@ def _diagnosis(residuals: dict) -> Diagnosis:
     d.whiten = None
     d.val_gaps, d.val_threshold = attribution.BaselineGaps(1.0, 1.0, 1.0), 1.0
     d._residuals = residuals
+    # the test runs judge every model on the hand-made target (no tolerance of its own)
+    d._confirming = lambda named: d.t_test
     return d
 
 
@@ -165,6 +167,29 @@ def test_when_the_first_alone_is_refuted_too_nothing_is_named_and_both_are_liste
     assert v.effects == [] and v.not_confirmed == ["door_gasket", "cabinet_compliance"]
     assert v.status == "unexplained" and "door_gasket won on the validation runs but shrinks" in v.reason
     assert v.gap_after == v.gap_recalibrated
+
+
+def test_the_test_runs_weigh_each_feature_by_the_larger_of_the_nominal_and_the_named_models_tolerance(
+        monkeypatch):
+    # the named model's own ensemble moves its "x" feature far more than the nominal one's (a mode
+    # brought near the running speed), and its "y" feature less
+    keys = [("r1", "steady", "x", "order1_amp"), ("r1", "steady", "y", "order1_amp")]
+    nominal, own = {keys[0]: 1.0, keys[1]: 4.0}, {keys[0]: 30.0, keys[1]: 2.0}
+    d = Diagnosis.__new__(Diagnosis)
+    d.tolerance = SimpleNamespace(sigma=lambda: nominal)
+    d.split = SimpleNamespace(test=[SimpleNamespace(run_id="r1")])
+    d.replayer, d.mapper = None, None
+    d.t_test = SimpleNamespace(runs=d.split.test, keys=keys, noise=np.array([3.0, 3.0]))
+    d.loaded = SimpleNamespace(features={"r1": {k[1:]: 0.0 for k in keys}}, fit_features=None)
+    seen = {}
+
+    def own_ensemble(replayer, runs, mapper, members, parts):
+        seen["parts"] = parts
+        return SimpleNamespace(sigma=lambda: own)
+    monkeypatch.setattr(attribution, "ensemble", own_ensemble)
+    target = d._confirming(_fit("named"))
+    assert seen["parts"] == ["named"] and target.keys == keys
+    assert target.sigma == pytest.approx([math.hypot(3.0, 30.0), math.hypot(3.0, 4.0)])
 
 
 def _named(monkeypatch, values: dict):

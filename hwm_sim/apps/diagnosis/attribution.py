@@ -380,8 +380,8 @@ class Verdict:
     threshold: float                  # "explained" when the statistic is at most this
     residual: list[dict]              # where the test residual after the effects lies
     not_confirmed: list[str]          # selected on the validation runs, refuted by the test runs
-    selection_test_gain: float        # 1 - tolerance gap with the effects judged last / recalibrated only
-    second_test_gain: float           # 1 - tolerance gap with both effects / the first alone; NaN: no second
+    selection_test_gain: float        # 1 - confirmation gap with the effects judged last / recalibrated only; NaN: none
+    second_test_gain: float           # 1 - confirmation gap with both effects / the first alone; NaN: no second
     # parameters of the effects selected but not named: every parameter's interval holds its null
     indistinct_params: list[NamedParam]
 
@@ -751,17 +751,18 @@ class Diagnosis:
         # much as selection demanded; the calibrated model is what stays named
         taken_back: list[str] = []
         second_gain, second_note = math.nan, ""
-        if len(selected) == 2 and first_alone is not None:
+        confirming = self._confirming(final_fit) if selected else None
+        if len(selected) == 2 and first_alone is not None and confirming is not None:
             first_fit = first_alone()
             first_test = evaluate(self.replayer, t_test, first_fit.parts, self.workers)
-            second_gain = 1.0 - gap(final_test) / max(gap(first_test), 1e-300)
+            second_gain = self._test_gain(confirming, final_fit, first_fit)
             if not second_gain >= MIN_GAIN:
                 second_note = _second_taken_back(selected[0], selected[1], second_gain)
                 self.log(f"test runs: {second_note}, so it is not named")
                 taken_back, selected, second_ambiguous = selected[1:], selected[:1], []
-                final_fit, final_test = first_fit, first_test
+                final_fit, final_test, confirming = first_fit, first_test, self._confirming(first_fit)
                 params = self._named_params(first_fit, selected)
-        gain = 1.0 - gap(final_test) / max(tol_recal, 1e-300)
+        gain = self._test_gain(confirming, final_fit, recal_fit) if confirming is not None else math.nan
         rejected = list(selected) if selected and not gain >= MIN_GAIN else []
         if rejected:
             selected, ambiguous, second_ambiguous, params = [], [], [], []
@@ -805,6 +806,23 @@ class Diagnosis:
                       self.val_gaps, self.val_threshold, ranked,
                       second, verdict, {s.name: _bootstrap_gap(s.r_val) for s in ranked}, split.notes,
                       self.replayer.simulations, time.perf_counter() - t_start)
+
+    def _confirming(self, named: Fit) -> Target:
+        """The test runs as they judge ``named`` against another model: weighed by noise and,
+        feature by feature, the largest of the nominal model's tolerance and ``named``'s own (its
+        tolerance ensemble replayed on the test runs).  An effect can bring a lightly damped
+        mode close to a running speed, where the declared model form moves the response far
+        more than it moves the nominal model's: the test runs must not hold that against the
+        effect, nor credit it, by less than model form alone would move it."""
+        own = ensemble(self.replayer, self.split.test, self.mapper, members=MEMBERS, parts=named.parts).sigma()
+        t = self.t_test
+        tol = {k: max(v, own.get(k, 0.0)) for k, v in self.tolerance.sigma().items()}
+        return Target(t.runs, self.loaded.features, dict(zip(t.keys, t.noise)), self.loaded.fit_features, tol)
+
+    def _test_gain(self, target: Target, named: Fit, reference: Fit) -> float:
+        """1 - test-run gap of ``named`` / that of ``reference`` on ``target``."""
+        named_r, reference_r = (evaluate(self.replayer, target, f.parts, self.workers) for f in (named, reference))
+        return 1.0 - gap(named_r) / max(gap(reference_r), 1e-300)
 
     def _named_params(self, f: Fit, selected: list[str]) -> list[NamedParam]:
         """The ``selected`` effects' parameters of the final fit ``f``, each with the fit's own
