@@ -32,7 +32,9 @@
    before/after and the verdict status (:class:`Verdict`); they confirm the selection or
    take it back, last effect first, never make it: a second effect that does not shrink the
    test-run gap beyond the first effect alone by ``MIN_GAIN`` is not named, and nor is an
-   effect (or pair) that does not shrink it beyond recalibration by as much.
+   effect (or pair) that does not shrink it beyond recalibration by as much.  Both compare
+   gaps weighed by the larger of the nominal model's tolerance and the named model's own
+   (:meth:`Diagnosis._confirming`).
 """
 from __future__ import annotations
 
