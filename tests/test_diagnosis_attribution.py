@@ -154,7 +154,7 @@ def test_report_md_says_which_of_ambiguous_effects_is_named(with_effect):
     assert "fewest parameters" not in line
 
 
-def test_report_md_gives_the_parameters_of_an_effect_not_named_for_its_intervals(with_effect):
+def test_report_md_gives_the_parameters_of_an_effect_not_named_and_their_distance_from_the_null(with_effect):
     _, _, case = with_effect
     rep = json.loads((case / "report" / "report.json").read_text())
     assert rep["verdict"]["indistinct_params"] == {}
@@ -163,9 +163,11 @@ def test_report_md_gives_the_parameters_of_an_effect_not_named_for_its_intervals
         "params": {"viscous_shift_N_s_m": 32.6}, "stderr": {"viscous_shift_N_s_m": 17.4},
         "interval": {"viscous_shift_N_s_m": [-2.2, 67.4]},
         "parts": {"viscous_shift_N_s_m": {"fit": 7.8, "runs": 5.0, "model_form": 15.6}}}}
+    rep["verdict"]["null_test"] = {"damper_drift": {"chi2": 3.51, "dof": 1, "threshold": 4.0}}
     lines = report_md(rep, []).splitlines()
     assert ("- `damper_drift` (not named): viscous_shift_N_s_m = 32.6 +- 17.4 (of which model form 15.6), "
-            "interval [-2.2, 67.4]") in lines
+            "interval [-2.2, 67.4]; distance from the null: chi-square 3.51 on 1 (told from no effect above 4)"
+            ) in lines
 
 
 def test_report_md_says_which_second_effect_the_test_runs_took_back(with_effect):

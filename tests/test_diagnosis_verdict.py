@@ -15,6 +15,7 @@ from hwm_sim.apps.diagnosis.attribution import (
     NamedParam,
     Split,
     model_form_bar,
+    null_tests,
     second_tries,
 )
 from hwm_sim.apps.diagnosis.effects import Param
@@ -134,7 +135,7 @@ def test_an_effect_the_test_runs_confirm_is_named(by_label):
 def _pair_verdict(d: Diagnosis):
     """The verdict on door_gasket + cabinet_compliance selected on the validation runs, the
     residual of door_gasket alone labelled "first"."""
-    d._named_params = lambda f, selected: []
+    d._named_params = lambda f, selected: ([], [])
     split = Split([], [], [])
     return d._result(split, _fit("recal"), _fit("final"), [], [], ["door_gasket", "cabinet_compliance"], [], [],
                      [], [], 0.0, lambda: _fit("first")).verdict
@@ -194,33 +195,77 @@ def test_the_test_runs_weigh_each_feature_by_the_larger_of_the_nominal_and_the_n
 
 def _named(monkeypatch, values: dict):
     """Diagnosis._named with training refits that keep their fit and parameters made by hand:
-    ``values`` {effect: [(value, stderr), ...]}, null 0, range [-1, 1]."""
+    ``values`` {effect: [(value, stderr), ...]}, null 0, range [-1, 1], uncorrelated."""
     d = _diagnosis({})
     monkeypatch.setattr(d, "_on_train", lambda fits: fits, raising=False)
-    monkeypatch.setattr(d, "_named_params", lambda f, selected: [
-        NamedParam(e, f"{e}_{i}", v, se, 0.0, 0.0, -1.0, 1.0, 0.0)
-        for e in selected for i, (v, se) in enumerate(values[e])], raising=False)
+
+    def named_params(f, selected):
+        params = [NamedParam(e, f"{e}_{i}", v, se, 0.0, 0.0, -1.0, 1.0, 0.0)
+                  for e in selected for i, (v, se) in enumerate(values[e])]
+        return params, null_tests(params, np.diag([q.stderr ** 2 for q in params]), list(range(len(params))))
+    monkeypatch.setattr(d, "_named_params", named_params, raising=False)
     fits = {("a",): _fit("a"), ("b",): _fit("b"), ("a", "b"): _fit("a+b"), ("b", "a"): _fit("b+a")}
     return lambda selected: d._named(_fit("recal"), fits, selected)
 
 
-def test_an_effect_whose_every_parameter_interval_holds_its_null_is_not_named(monkeypatch):
+def test_an_effect_whose_parameters_cannot_be_told_jointly_from_their_null_is_not_named(monkeypatch):
     named = _named(monkeypatch, {"a": [(0.3, 0.1), (0.01, 0.1)], "b": [(0.15, 0.1), (-0.1, 0.1)]})
-    # one parameter clear of its null is enough to name it
-    _, final, kept, params, refused = named(["a"])
+    # one parameter far enough from its null is enough to name it (chi-square 9.01 on 2)
+    _, final, kept, params, refused, tests = named(["a"])
     assert kept == ["a"] and refused == [] and final.parts == ["a"] and len(params) == 2
-    # b's intervals (+- 2 s.e.) both hold 0: the calibrated model is the recalibrated one, and
-    # b's parameters go to the report as refused
-    _, final, kept, params, refused = named(["b"])
+    assert [(t.effect, t.holds_null) for t in tests] == [("a", False)]
+    # b stands 1.5 and 1 standard errors off (chi-square 3.25 on 2): the calibrated model is the
+    # recalibrated one, and b's parameters go to the report as refused
+    _, final, kept, params, refused, tests = named(["b"])
     assert kept == [] and final.parts == ["recal"] and params == []
     assert [(q.effect, q.value) for q in refused] == [("b", 0.15), ("b", -0.1)]
+    assert [(t.effect, t.holds_null) for t in tests] == [("b", True)]
     # a second effect that cannot be told from no effect leaves the first alone, refitted
-    _, final, kept, params, refused = named(["a", "b"])
+    _, final, kept, params, refused, tests = named(["a", "b"])
     assert kept == ["a"] and {q.effect for q in refused} == {"b"} and final.parts == ["a"]
-    assert {q.effect for q in params} == {"a"}
+    assert {q.effect for q in params} == {"a"} and [t.effect for t in tests] == ["a", "b"]
     # the second effect was judged on top of the first: without it, neither is named
-    _, final, kept, params, refused = named(["b", "a"])
+    _, final, kept, params, refused, tests = named(["b", "a"])
     assert kept == [] and {q.effect for q in refused} == {"b"} and final.parts == ["recal"] and params == []
+
+
+def _drift(value: tuple[float, float]) -> list[NamedParam]:
+    return [NamedParam("damper_drift", name, v, 1.0, 0.0, 0.0, -10.0, 10.0, 0.0)
+            for name, v in zip(("viscous", "stribeck"), value)]
+
+
+def test_the_null_test_sees_two_parameters_that_trade_against_each_other():
+    # each 1.4 standard errors from its null: the intervals, one at a time, hold it
+    params = _drift((1.4, 1.4))
+    assert all(q.interval[0] < q.null < q.interval[1] for q in params)
+    uncorrelated = np.eye(2)
+    trading = np.array([[1.0, -0.96], [-0.96, 1.0]])
+    (alone,) = null_tests(params, uncorrelated, [0, 1])
+    assert alone.holds_null and alone.chi2 == pytest.approx(2 * 1.4 ** 2)
+    # the fit trades one against the other, so both off the same way is far from the null ...
+    (together,) = null_tests(params, trading, [0, 1])
+    assert together.chi2 == pytest.approx(2 * 1.4 ** 2 / 0.04) and not together.holds_null
+    # ... and off opposite ways along the trade is not
+    (along,) = null_tests(_drift((1.4, -1.4)), trading, [0, 1])
+    assert along.holds_null
+    # one parameter: the interval test itself (+- 2 standard errors)
+    for z, holds in ((1.99, True), (2.01, False)):
+        (one,) = null_tests(_drift((z,))[:1], np.eye(1), [0])
+        assert one.holds_null is holds
+    # an unknown covariance cannot tell an effect from none
+    (unknown,) = null_tests(params, np.full((2, 2), np.nan), [0, 1])
+    assert unknown.holds_null
+
+
+def test_the_parameter_covariance_has_the_fits_correlation_the_larger_variance_and_model_form_on_top():
+    jac = np.array([[1.0, 1.0], [1.0, 0.0], [0.0, 1.0]])
+    own = np.linalg.inv(jac.T @ jac)
+    corr = own[0, 1] / math.sqrt(own[0, 0] * own[1, 1])
+    shifts = np.array([[0.3, 0.0], [-0.3, 0.0]])
+    cov = attribution.param_covariance(jac, np.array([2.0, 1.0]), shifts)
+    assert cov[0, 0] == pytest.approx(4.0 + 0.09) and cov[1, 1] == pytest.approx(1.0)
+    assert cov[0, 1] == pytest.approx(corr * 2.0) and corr < 0
+    assert attribution.param_covariance(None, np.array([2.0, 1.0]), None) == pytest.approx(np.diag([4.0, 1.0]))
 
 
 def test_a_verdict_says_which_effect_could_not_be_told_from_no_effect(by_label):
@@ -228,7 +273,7 @@ def test_a_verdict_says_which_effect_could_not_be_told_from_no_effect(by_label):
     refused = [NamedParam("b", "b_0", 0.15, 0.1, 0.0, 0.0, -1.0, 1.0, 0.0)]
     v = d._result(Split([], [], []), _fit("recal"), _fit("recal"), [], [], [], [], [], [], refused, 0.0).verdict
     assert v.status == "no_gap" and v.effects == [] and v.indistinct == ["b"] and v.indistinct_params == refused
-    assert "b won the selection" in v.reason and "holds its null" in v.reason
+    assert "b won the selection" in v.reason and "cannot be told jointly from their null" in v.reason
 
 
 class _Effect:

@@ -27,14 +27,14 @@
 6. The selected model (and the baseline alone) is refitted on all training runs; its
    parameters carry the standard error of that fit or, if larger, how far the training runs
    disagree on them (:func:`run_jackknife_stderr`), combined with how far model form moves
-   them (:meth:`Diagnosis._named_params`).  An effect whose every parameter interval holds
-   its null is not named (:meth:`Diagnosis._named`).  The test runs then give the reported
-   before/after and the verdict status (:class:`Verdict`); they confirm the selection or
-   take it back, last effect first, never make it: a second effect that does not shrink the
-   test-run gap beyond the first effect alone by ``MIN_GAIN`` is not named, and nor is an
-   effect (or pair) that does not shrink it beyond recalibration by as much.  Both compare
-   gaps weighed by the larger of the nominal model's tolerance and the named model's own
-   (:meth:`Diagnosis._confirming`).
+   them (:meth:`Diagnosis._named_params`).  An effect whose parameters the data cannot tell
+   jointly from their null is not named (:class:`NullTest`, :meth:`Diagnosis._named`).  The
+   test runs then give the reported before/after and the verdict status (:class:`Verdict`);
+   they confirm the selection or take it back, last effect first, never make it: a second
+   effect that does not shrink the test-run gap beyond the first effect alone by ``MIN_GAIN``
+   is not named, and nor is an effect (or pair) that does not shrink it beyond recalibration
+   by as much.  Both compare gaps weighed by the larger of the nominal model's tolerance and
+   the named model's own (:meth:`Diagnosis._confirming`).
 """
 from __future__ import annotations
 
@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
+from scipy.stats import chi2 as chi2_dist
 from scipy.stats import f as f_dist
 from scipy.stats import norm
 
@@ -77,6 +78,9 @@ BOOTSTRAP = 200
 AT_BOUND = 1e-3
 # reported parameter interval: +- this many standard errors
 INTERVAL_SE = 2.0
+# an effect is told from no effect at the confidence that +- INTERVAL_SE standard errors give
+# one parameter (0.954)
+NULL_LEVEL = float(chi2_dist.cdf(INTERVAL_SE ** 2, 1))
 # family-wise chance that some candidate beats the model-form gate on pure model form
 MODEL_FORM_ALPHA = 0.05
 STATUSES = ("no_gap", "explained", "partially_explained", "unexplained")
@@ -253,8 +257,8 @@ def _why_none(rejected: list[str], test_gain: float, indistinct: list[str], best
                 f"{'shrinks' if len(rejected) == 1 else 'shrink'} the test-run gap beyond recalibration by "
                 f"{100 * test_gain:.0f} % (named from {100 * MIN_GAIN:.0f} %), so no effect is named")
     if indistinct:
-        return (f"{lead}{' + '.join(indistinct)} won the selection, but every parameter interval of {indistinct[0]} "
-                f"(+- {INTERVAL_SE:g} standard errors) holds its null, so no effect is named")
+        return (f"{lead}{' + '.join(indistinct)} won the selection, but the parameters of {indistinct[0]} cannot be "
+                f"told jointly from their null (at {100 * NULL_LEVEL:.1f} % confidence), so no effect is named")
     if best is None:
         return "no candidate effect is significant"
     return f"no candidate effect is significant (the best ranked, {best.name}, fails on {best.shortfall})"
@@ -344,18 +348,65 @@ class NamedParam:
         return max(self.lo, self.value - half), min(self.hi, self.value + half)
 
     @property
-    def holds_null(self) -> bool:
-        """The interval includes the null: the data cannot tell this parameter from no effect."""
-        lo, hi = self.interval
-        return lo <= self.null <= hi
-
-    @property
     def at_bound(self) -> str | None:
         tol = AT_BOUND * (self.hi - self.lo)
         for side, bound in (("lo", self.lo), ("hi", self.hi)):
             if bound != self.null and abs(self.value - bound) <= tol:
                 return side
         return None
+
+
+def param_covariance(jac: np.ndarray | None, stderr_data: np.ndarray, shifts: np.ndarray | None) -> np.ndarray:
+    """Covariance of a fit's parameters, the matrix of :attr:`NamedParam.stderr`: the data's part
+    has the correlation of the fit's own (its Jacobian) and, on the diagonal, the larger of the
+    fit's and the runs' variance; model form's part is the second moment of the parameter
+    shifts its members cause (rows: members).  Without a Jacobian the parameters are taken as
+    uncorrelated."""
+    var = np.diag(stderr_data ** 2)
+    if jac is not None and jac.shape[1]:
+        own = np.linalg.pinv(jac.T @ jac)
+        scale = np.sqrt(np.clip(np.diag(own), 1e-300, None))
+        var = own / np.outer(scale, scale) * np.outer(stderr_data, stderr_data)
+    if shifts is not None and len(shifts):
+        var = var + shifts.T @ shifts / len(shifts)
+    return var
+
+
+@dataclass
+class NullTest:
+    """How far an effect's fitted parameters stand from their null, all together:
+    ``chi2`` = d^T C^-1 d, d the parameters' distance from their null and C their covariance
+    (:func:`param_covariance`), against the chi-square distribution with one degree of freedom
+    per parameter.  For one parameter it is the interval test (+- ``INTERVAL_SE`` standard
+    errors); for several it sees what intervals one at a time cannot: two parameters that trade
+    against each other in the fit (damper_drift's viscous shift and Stribeck scale, correlated
+    -0.96 at nuisance case 17 of seed 52391) each hold their null alone, while together they
+    stand far from it."""
+    effect: str
+    chi2: float
+    dof: int
+
+    @property
+    def threshold(self) -> float:
+        return float(chi2_dist.ppf(NULL_LEVEL, self.dof))
+
+    @property
+    def holds_null(self) -> bool:
+        """The data cannot tell the effect from no effect (an unknown distance cannot either)."""
+        return not self.chi2 > self.threshold
+
+
+def null_tests(params: list[NamedParam], cov: np.ndarray, index: list[int]) -> list[NullTest]:
+    """The :class:`NullTest` of every effect of ``params``; ``index``: each parameter's row in
+    ``cov``."""
+    out = []
+    for e in _effects_of(params):
+        rows = [i for i, q in zip(index, params) if q.effect == e]
+        d = np.array([q.value - q.null for q in params if q.effect == e])
+        c = cov[np.ix_(rows, rows)]
+        chi2 = float(d @ np.linalg.pinv(c) @ d) if np.all(np.isfinite(c)) else math.nan
+        out.append(NullTest(e, chi2, len(rows)))
+    return out
 
 
 def _effects_of(params: list[NamedParam]) -> list[str]:
@@ -384,8 +435,9 @@ class Verdict:
     not_confirmed: list[str]          # selected on the validation runs, refuted by the test runs
     selection_test_gain: float        # 1 - confirmation gap with the effects judged last / recalibrated only; NaN: none
     second_test_gain: float           # 1 - confirmation gap with both effects / the first alone; NaN: no second
-    # parameters of the effects selected but not named: every parameter's interval holds its null
+    # parameters of the effects selected but not named: the data cannot tell them from their null
     indistinct_params: list[NamedParam]
+    null_tests: list[NullTest]        # of the named effects and of those not named
 
     @property
     def indistinct(self) -> list[str]:
@@ -700,32 +752,38 @@ class Diagnosis:
         fits = {s.effects: s.fit for s in [*scored, *second]}
         if best_fit is not None:
             fits[(selected[0],)] = best_fit
-        recal_final, final_fit, kept, params, refused = self._named(recal_fit, fits, selected)
+        recal_final, final_fit, kept, params, refused, tests = self._named(recal_fit, fits, selected)
         if kept != selected:
             selected, second_ambiguous = kept, []
             ambiguous = ambiguous if kept else []
         first_alone = (lambda first=selected[0]: self._first_alone(fits, first)) if len(selected) == 2 else None
         return self._result(split, recal_final, final_fit, ranked, second, selected, ambiguous, second_ambiguous,
-                            params, refused, t_start, first_alone)
+                            params, refused, t_start, first_alone, tests)
 
     def _named(self, recal_fit: Fit, fits: dict, selected: list[str]
-               ) -> tuple[Fit, Fit, list[str], list[NamedParam], list[NamedParam]]:
+               ) -> tuple[Fit, Fit, list[str], list[NamedParam], list[NamedParam], list[NullTest]]:
         """The baseline and the ``selected`` model (``fits`` by effects) refitted on every training
-        run, the effects that stay named, their parameters, and the parameters of those that do
-        not: an effect whose every parameter interval holds its null cannot be told from no
-        effect.  A second effect was judged on top of the first, so it goes with it."""
+        run, the effects that stay named, their parameters, the parameters of those that do not,
+        and the null tests of both: an effect the data cannot tell from no effect
+        (:class:`NullTest`) is not named.  A second effect was judged on top of the first, so it
+        goes with it."""
         recal_final, *chosen = self._on_train([recal_fit] + ([fits[tuple(selected)]] if selected else []))
         final_fit = chosen[0] if chosen else recal_final
-        params = self._named_params(final_fit, selected)
-        indistinct = [e for e in selected if all(q.holds_null for q in params if q.effect == e)]
+        params, tests = self._named_params(final_fit, selected)
+        for t in tests:
+            self.log(f"{t.effect}: parameters' distance from their null, chi-square {t.chi2:.3g} on {t.dof} "
+                     f"(told from no effect above {t.threshold:.3g})")
+        indistinct = [t.effect for t in tests if t.holds_null]
         if not indistinct:
-            return recal_final, final_fit, selected, params, []
+            return recal_final, final_fit, selected, params, [], tests
         kept = selected[:1] if selected[0] not in indistinct else []
-        self.log(f"{' + '.join(indistinct)}: every parameter's interval holds its null, so "
+        self.log(f"{' + '.join(indistinct)}: the data cannot tell its parameters from their null, so "
                  f"{'only ' + kept[0] + ' is' if kept else 'no effect is'} named")
         final_fit = self._first_alone(fits, kept[0]) if kept else recal_final
         refused = [q for q in params if q.effect in indistinct]
-        return recal_final, final_fit, kept, self._named_params(final_fit, kept), refused
+        kept_params, kept_tests = self._named_params(final_fit, kept)
+        return (recal_final, final_fit, kept, kept_params, refused,
+                kept_tests + [t for t in tests if t.effect in indistinct])
 
     def _first_alone(self, fits: dict, first: str) -> Fit:
         """The first effect's fit without the second, refitted on every training run."""
@@ -739,10 +797,16 @@ class Diagnosis:
         return self.mapper(lambda spec: self._fit(self.t_train, spec, polish=True), specs)
 
     def _result(self, split, recal_fit, final_fit, ranked, second, selected, ambiguous, second_ambiguous,
-                params, refused, t_start, first_alone: Callable[[], Fit] | None = None) -> Result:
+                params, refused, t_start, first_alone: Callable[[], Fit] | None = None,
+                tests: list[NullTest] | None = None) -> Result:
         """The verdict on the test runs; ``first_alone`` gives the first of two selected effects
-        refitted on the training runs without the second."""
+        refitted on the training runs without the second; ``tests``: the selected and the
+        refused effects' null tests."""
+        tests = list(tests or [])
         t_test = self.t_test
+        # the named model's tolerance ensemble first: its simulations would push the models'
+        # own test-run replays out of the replayer's cache, to be simulated again below
+        confirming = self._confirming(final_fit) if selected else None
         nominal_test, recal_test, final_test = (evaluate(self.replayer, t_test, parts, self.workers)
                                                 for parts in ([], recal_fit.parts, final_fit.parts))
         threshold = self.tolerance.threshold(t_test)
@@ -753,7 +817,6 @@ class Diagnosis:
         # much as selection demanded; the calibrated model is what stays named
         taken_back: list[str] = []
         second_gain, second_note = math.nan, ""
-        confirming = self._confirming(final_fit) if selected else None
         if len(selected) == 2 and first_alone is not None and confirming is not None:
             first_fit = first_alone()
             first_test = evaluate(self.replayer, t_test, first_fit.parts, self.workers)
@@ -763,7 +826,8 @@ class Diagnosis:
                 self.log(f"test runs: {second_note}, so it is not named")
                 taken_back, selected, second_ambiguous = selected[1:], selected[:1], []
                 final_fit, final_test, confirming = first_fit, first_test, self._confirming(first_fit)
-                params = self._named_params(first_fit, selected)
+                params, first_tests = self._named_params(first_fit, selected)
+                tests = first_tests + [t for t in tests if t.effect not in (*selected, *taken_back)]
         gain = self._test_gain(confirming, final_fit, recal_fit) if confirming is not None else math.nan
         rejected = list(selected) if selected and not gain >= MIN_GAIN else []
         if rejected:
@@ -801,7 +865,7 @@ class Diagnosis:
                 f"{threshold:.3g}), mostly in {where}: the effects library does not explain the rest")
         verdict = Verdict(status, reason, selected, ambiguous, second_ambiguous, params, before, recal_gap, after,
                           tol_recal, tol_after, stat_recal, stat_after, threshold, residual, rejected + taken_back,
-                          gain, second_gain, refused)
+                          gain, second_gain, refused, tests)
         self.log(f"verdict: {status}: {reason}")
         return Result(split, self.tolerance, self.whiten, self.t_map, nominal_map, final_map, t_test, self.t_test_all,
                       nominal_test, recal_test, final_test, nominal_all, final_all, recal_fit, final_fit,
@@ -826,8 +890,9 @@ class Diagnosis:
         named_r, reference_r = (evaluate(self.replayer, target, f.parts, self.workers) for f in (named, reference))
         return 1.0 - gap(named_r) / max(gap(reference_r), 1e-300)
 
-    def _named_params(self, f: Fit, selected: list[str]) -> list[NamedParam]:
-        """The ``selected`` effects' parameters of the final fit ``f``, each with the fit's own
+    def _named_params(self, f: Fit, selected: list[str]) -> tuple[list[NamedParam], list[NullTest]]:
+        """The ``selected`` effects' parameters of the final fit ``f`` and their null tests
+        (:class:`NullTest`, with the covariance of these standard errors), each with the fit's own
         standard error, how far the training runs disagree on it (:func:`run_jackknife_stderr`)
         and how far model form moves it: every tolerance-ensemble member's deviation from the
         fitted model pulled through the fit's Jacobian (linearised), RMS over members.  The
@@ -836,17 +901,21 @@ class Diagnosis:
         cannot show.  The fit's own standard error assumes independent residuals; model-form
         residuals are not, and shift a parameter coherently."""
         if not selected:
-            return []
+            return [], []
         t = self.t_train
         se_form = se_runs = np.zeros(len(f.x))
+        jac, shifts = None, None
         if f.jac is not None and f.residual is not None and len(f.x) and f.jac.shape[0] == len(t.keys):
             members = ensemble(self.replayer, self.split.train, self.mapper, members=MEMBERS, parts=f.parts)
-            shifts = (members.matrix(t.keys) / t.sigma) @ np.linalg.pinv(f.jac).T
+            jac, shifts = f.jac, (members.matrix(t.keys) / t.sigma) @ np.linalg.pinv(f.jac).T
             se_form = np.sqrt(np.mean(shifts ** 2, axis=0))
             se_runs = run_jackknife_stderr(f.jac, f.residual, [k[0] for k in t.keys])
-        return [NamedParam(e.id, q.name, float(v), float(se), float(sr), float(sf), q.lo, q.hi, q.null)
-                for (e, q), v, se, sr, sf in zip(f.spec.params(), f.x, f.stderr, se_runs, se_form)
+        rows = [(i, NamedParam(e.id, q.name, float(v), float(se), float(sr), float(sf), q.lo, q.hi, q.null))
+                for i, ((e, q), v, se, sr, sf) in enumerate(zip(f.spec.params(), f.x, f.stderr, se_runs, se_form))
                 if e.id in selected]
+        params = [q for _, q in rows]
+        cov = param_covariance(jac, np.maximum(f.stderr, se_runs), shifts)
+        return params, null_tests(params, cov, [i for i, _ in rows])
 
     def _second(self, best: Candidate, tries: list[str]) -> tuple[Fit, list[Candidate]]:
         """The one-effect reference and the ``tries`` fitted on top of it.  The pair fits go on

@@ -158,6 +158,7 @@ def build_report(res, loaded, effects: dict, dataset: str, config: str, calibrat
             "effects": v.effects, "ambiguous_with": v.ambiguous_with, "second_ambiguous_with": v.second_ambiguous_with,
             "not_confirmed": v.not_confirmed, "indistinct_from_null": v.indistinct,
             "indistinct_params": refused,
+            "null_test": {t.effect: {"chi2": t.chi2, "dof": t.dof, "threshold": t.threshold} for t in v.null_tests},
             "selection_test_gain": v.selection_test_gain, "second_test_gain": v.second_test_gain,
             "params": {e: d["params"] for e, d in by_effect.items()},
             "param_stderr": {e: d["stderr"] for e, d in by_effect.items()},
@@ -225,13 +226,16 @@ def report_md(rep: dict, plots: list[str]) -> str:
                          f"{'lower' if b['bound'] == 'lo' else 'upper'} bound: the true value may lie beyond")
     if v["indistinct_from_null"]:
         lines.append(f"**Not named**: {', '.join(v['indistinct_from_null'])} won the selection on the training "
-                     "runs, but every parameter interval of it holds the parameter's null: the data cannot tell "
-                     "it from no effect.")
+                     "runs, but its parameters, taken together with their covariance, stand too near their null: "
+                     "the data cannot tell it from no effect.")
         for e, d in v["indistinct_params"].items():
+            t = v["null_test"].get(e)
+            distance = (f"; distance from the null: chi-square {_fmt(t['chi2'])} on {t['dof']} (told from no effect "
+                        f"above {_fmt(t['threshold'])})") if t else ""
             lines.append(f"- `{e}` (not named): " + ", ".join(
                 f"{k} = {_fmt(x)} +- {_fmt(d['stderr'][k])} (of which model form {_fmt(d['parts'][k]['model_form'])}"
                 f"), interval [{_fmt(d['interval'][k][0])}, {_fmt(d['interval'][k][1])}]"
-                for k, x in d["params"].items()))
+                for k, x in d["params"].items()) + distance)
     if v["not_confirmed"] and v["effects"]:
         lines.append(f"**Not named**: {', '.join(v['not_confirmed'])} was added on the validation runs, but the "
                      f"test runs do not confirm it beyond {v['effects'][0]} alone (see the reason above).")
