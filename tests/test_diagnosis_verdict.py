@@ -257,6 +257,22 @@ def test_the_null_test_sees_two_parameters_that_trade_against_each_other():
     assert unknown.holds_null
 
 
+def test_the_null_test_keeps_a_well_determined_parameter_beside_one_with_a_huge_error():
+    # a delay 17 standard errors off its null beside a time constant stuck at its bound, whose
+    # error is 1e8 s: the distance is the delay's, whatever the other's scale
+    params = [NamedParam("sensor_dynamics", "tau", 0.0, 6e8, 0.0, 0.0, 0.0, 0.03, 0.0),
+              NamedParam("sensor_dynamics", "delay", 2.1e-3, 1.2e-4, 0.0, 0.0, 0.0, 0.05, 0.0)]
+    cov = np.array([[3.6e17, 1e3], [1e3, 1.44e-8]])
+    (t,) = null_tests(params, cov, [0, 1])
+    assert t.chi2 == pytest.approx((2.1e-3 / 1.2e-4) ** 2, rel=1e-3) and not t.holds_null
+    # a parameter known exactly stands infinitely far from its null, or on it
+    exact = [NamedParam("e", "k", 0.5, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0),
+             NamedParam("e", "m", 1.0, 1.0, 0.0, 0.0, 0.0, 2.0, 0.0)]
+    assert null_tests(exact, np.diag([0.0, 1.0]), [0, 1])[0].chi2 == math.inf
+    exact[0].value = 0.0
+    assert null_tests(exact, np.diag([0.0, 1.0]), [0, 1])[0].chi2 == pytest.approx(1.0)
+
+
 def test_the_parameter_covariance_has_the_fits_correlation_the_larger_variance_and_model_form_on_top():
     jac = np.array([[1.0, 1.0], [1.0, 0.0], [0.0, 1.0]])
     own = np.linalg.inv(jac.T @ jac)

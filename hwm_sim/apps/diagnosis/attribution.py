@@ -403,10 +403,25 @@ def null_tests(params: list[NamedParam], cov: np.ndarray, index: list[int]) -> l
     for e in _effects_of(params):
         rows = [i for i, q in zip(index, params) if q.effect == e]
         d = np.array([q.value - q.null for q in params if q.effect == e])
-        c = cov[np.ix_(rows, rows)]
-        chi2 = float(d @ np.linalg.pinv(c) @ d) if np.all(np.isfinite(c)) else math.nan
-        out.append(NullTest(e, chi2, len(rows)))
+        out.append(NullTest(e, _standardised_chi2(d, cov[np.ix_(rows, rows)]), len(rows)))
     return out
+
+
+def _standardised_chi2(d: np.ndarray, c: np.ndarray) -> float:
+    """d^T C^-1 d, taken in standard errors and correlations: an effect's parameters differ in
+    scale by many orders (seconds, gains, and a parameter at a bound whose error is 1e8), and a
+    pseudo-inverse of C itself would drop the well-determined ones (sensor_dynamics at nuisance
+    case 38 of seed 61141: its LVDT delay 17 standard errors from its null, yet chi2 7e-43).
+    A parameter with no error at all stands infinitely far from its null unless it is on it."""
+    if not np.all(np.isfinite(c)):
+        return math.nan
+    se = np.sqrt(np.clip(np.diag(c), 0.0, None))
+    exact = se == 0.0
+    if np.any(exact & (d != 0.0)):
+        return math.inf
+    d, c, se = d[~exact], c[np.ix_(~exact, ~exact)], se[~exact]
+    z = d / se
+    return float(z @ np.linalg.pinv(c / np.outer(se, se)) @ z)
 
 
 def _effects_of(params: list[NamedParam]) -> list[str]:
@@ -827,7 +842,7 @@ class Diagnosis:
                 taken_back, selected, second_ambiguous = selected[1:], selected[:1], []
                 final_fit, final_test, confirming = first_fit, first_test, self._confirming(first_fit)
                 params, first_tests = self._named_params(first_fit, selected)
-                tests = first_tests + [t for t in tests if t.effect not in (*selected, *taken_back)]
+                tests = first_tests + [t for t in tests if t.effect not in selected]
         gain = self._test_gain(confirming, final_fit, recal_fit) if confirming is not None else math.nan
         rejected = list(selected) if selected and not gain >= MIN_GAIN else []
         if rejected:

@@ -373,7 +373,7 @@ def score(results: list[CaseResult], ids: list[str]) -> dict:
                                           or any(e not in ids for e in r.effects))),
         "parameter_coverage": float(np.mean([_covered(r, e) for r, e in named])) if named else None,
         "named_effects_at_bound": sum(1 for r in results for b in r.at_bound),
-        # effects the selection chose but did not name, every parameter interval holding its null
+        # effects the selection chose but did not name, their parameters not told from their null
         "indistinct_from_null": {"hidden": sum(e in r.effects for r in results for e in r.indistinct),
                                  "not_hidden": sum(e not in r.effects for r in results for e in r.indistinct)},
         "localization_precision": rate(effectful, lambda r: r.top_localization in r.footprint),
