@@ -11,6 +11,8 @@ import pytest
 from hwm_sim.apps.diagnosis import attribution
 from hwm_sim.apps.diagnosis.attribution import (
     MIN_GAIN,
+    STRONG_FIT_MARGIN,
+    STRONG_MIN_GAIN,
     Diagnosis,
     NamedParam,
     Split,
@@ -43,7 +45,7 @@ def _judged(p: float, gain: float, at_null: bool = False, fit_gain: float = 0.5)
 
 def test_a_candidate_says_which_tests_of_significance_it_fails():
     assert _judged(1e-6, 0.3).fails == () and _judged(1e-6, 0.3).significant
-    only_gain = _judged(1e-6, MIN_GAIN / 2)
+    only_gain = _judged(1e-6, MIN_GAIN / 2, fit_gain=0.2)
     assert only_gain.fails == ("min_gain",) and not only_gain.significant
     assert "validation gain 5.0 % (named from 10 %)" == only_gain.shortfall
     every = _judged(0.5, 0.0, at_null=True, fit_gain=0.05)
@@ -53,6 +55,15 @@ def test_a_candidate_says_which_tests_of_significance_it_fails():
     why = attribution._why_none([], 0.0, [], only_gain)
     assert why == ("no candidate effect is significant (the best ranked, x, fails on validation gain 5.0 % "
                    "(named from 10 %))")
+
+
+def test_a_fit_run_gain_far_beyond_the_model_form_bar_needs_less_validation_gain():
+    # model form alone gains 0.1 (the bar): from 3 times that, 5 % on the validation run suffices
+    assert _judged(1e-6, STRONG_MIN_GAIN, fit_gain=STRONG_FIT_MARGIN * 0.1 + 1e-9).significant
+    just_short = _judged(1e-6, STRONG_MIN_GAIN, fit_gain=STRONG_FIT_MARGIN * 0.1 - 1e-3)
+    assert just_short.fails == ("min_gain",) and just_short.min_gain == MIN_GAIN
+    under = _judged(1e-6, STRONG_MIN_GAIN - 0.01, fit_gain=0.5)
+    assert under.fails == ("min_gain",) and under.shortfall == "validation gain 4.0 % (named from 5 %)"
 
 
 class _Target:

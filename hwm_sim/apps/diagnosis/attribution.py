@@ -12,10 +12,12 @@
    on the others, linearised: :func:`cross_validated_residual`).  Significant when, after a
    Holm correction over the candidates, both the fit-run and the validation improvement over
    the baseline pass an F test, the validation gap shrinks by at least ``MIN_GAIN`` beyond the
-   baseline's, and the fit-run gain beats what the candidate gains on model form alone
-   (:meth:`Diagnosis._model_form_gains`, :func:`model_form_bar`), both gains taken with the
-   declared model form as a covariance (:class:`~.tolerance.Whitening`).  An effect whose fitted
-   parameters sit at their null is never named.  Candidates whose validation fit cannot be
+   baseline's (``STRONG_MIN_GAIN`` for a candidate whose fit-run gain is ``STRONG_FIT_MARGIN``
+   times its model-form bar: :attr:`Candidate.min_gain`), and the fit-run gain beats what the
+   candidate gains on model form alone (:meth:`Diagnosis._model_form_gains`,
+   :func:`model_form_bar`), both gains taken with the declared model form as a covariance
+   (:class:`~.tolerance.Whitening`).  An effect whose fitted parameters sit at their null is
+   never named.  Candidates whose validation fit cannot be
    told from the best-ranked one's (F test at ``AMBIGUITY_P``) are reported together as
    ambiguous, and the one of them with the fewest parameters is named
    (:meth:`Diagnosis._simplest`).
@@ -70,6 +72,13 @@ from hwm_sim.core.batch import run_batch
 
 ALPHA = 0.01
 MIN_GAIN = 0.10
+# A candidate whose fit-run gain is at least STRONG_FIT_MARGIN times its model-form bar has shown
+# on the fit runs that model form alone cannot give it that gain; the one validation run then
+# need only show it carries over, from STRONG_MIN_GAIN: a small true effect gains little of a
+# residual that model form dominates.  The test runs still confirm from MIN_GAIN
+# (docs/diagnosis.md 3c, step 3).
+STRONG_FIT_MARGIN = 3.0
+STRONG_MIN_GAIN = 0.05
 AMBIGUITY_P = 0.05
 POLISH = 2
 POLISH_EVALUATIONS = 16
@@ -294,12 +303,19 @@ class Candidate:
     def shortfall(self) -> str:
         """The tests it fails, in the words of the report."""
         words = {"p_value": f"p {self.p_adjusted:.2g} after Holm's correction (significant below {ALPHA:g})",
-                 "min_gain": f"validation gain {100 * self.gain:.1f} % (named from {100 * MIN_GAIN:.0f} %)",
+                 "min_gain": f"validation gain {100 * self.gain:.1f} % (named from {100 * self.min_gain:.0f} %)",
                  "at_null": "its parameters at their null",
                  "model_form": (f"fit-run gain {self.fit_gain:.3g}, not above what model form alone gives it "
                                 f"({self.model_form_bar:.3g})"),
                  "unjudged": "not judged"}
         return "; ".join(words[k] for k in self.fails)
+
+    @property
+    def min_gain(self) -> float:
+        """The validation gain it must reach: ``STRONG_MIN_GAIN`` once its fit-run gain is
+        ``STRONG_FIT_MARGIN`` times its model-form bar, else ``MIN_GAIN``."""
+        strong = 0.0 < self.model_form_bar and self.fit_gain >= STRONG_FIT_MARGIN * self.model_form_bar
+        return STRONG_MIN_GAIN if strong else MIN_GAIN
 
     @property
     def model_form_gain(self) -> float:
@@ -657,7 +673,7 @@ class Diagnosis:
         for s, p in zip(scored, adjusted):
             s.p_adjusted = p
             s.model_form_bar = model_form_bar(s.model_form_gains, len(scored))
-            passed = {"p_value": p < ALPHA, "min_gain": s.gain >= MIN_GAIN, "at_null": not s.at_null,
+            passed = {"p_value": p < ALPHA, "min_gain": s.gain >= s.min_gain, "at_null": not s.at_null,
                       "model_form": s.fit_gain > s.model_form_bar}
             s.fails = tuple(k for k in FAILS if not passed[k])
 

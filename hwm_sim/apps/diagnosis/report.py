@@ -92,15 +92,15 @@ def build_report(res, loaded, effects: dict, dataset: str, config: str, calibrat
             "heldout_gap": s.val_gap, "heldout_gap_band": [lo, hi], "cross_validated_gap": s.cv_gap,
             "shrink": (1.0 - s.val_gap / res.baseline.nominal_val_gap if res.baseline.nominal_val_gap
                        else math.nan),
-            "gain_over_recalibration": s.gain, "significant": s.significant, "fails": list(s.fails),
-            "at_null": s.at_null,
+            "gain_over_recalibration": s.gain, "min_gain": s.min_gain, "significant": s.significant,
+            "fails": list(s.fails), "at_null": s.at_null,
             "p_value": s.p_adjusted, "p_train": s.p_fit, "p_heldout": s.p_val,
             "fit_gain": s.fit_gain, "model_form_gain": s.model_form_gain, "model_form_bar": s.model_form_bar,
             "model_form_gains": s.model_form_gains.tolist(),
         })
     second = [{"effects": list(s.effects), "heldout_gap": s.val_gap, "cross_validated_gap": s.cv_gap,
                "significant": s.significant, "fails": list(s.fails),
-               "p_value": s.p_adjusted, "gain_over_first": s.gain, "fit_gain": s.fit_gain,
+               "p_value": s.p_adjusted, "gain_over_first": s.gain, "min_gain": s.min_gain, "fit_gain": s.fit_gain,
                "model_form_gain": s.model_form_gain, "model_form_bar": s.model_form_bar} for s in res.second]
     recal_params, recal_errs = _params(res.recal_fit, "recalibration")
     nominal_entries = _map_entries(res.map_target, res.nominal_map)
@@ -275,14 +275,15 @@ def report_md(rep: dict, plots: list[str]) -> str:
             if cal["not_expressed"] else "") + "."]
     lines += ["", "## Candidates (fitted on the fit runs with the recalibration, scored on the validation runs, "
               "ranked by the cross-validated gap over every training run)", "",
-              "| effect | cross-validated gap | validation tolerance gap (16-84 %) | gain over recalibration | "
+              "| effect | cross-validated gap | validation tolerance gap (16-84 %) | "
+              "gain over recalibration (named from) | "
               "fit-run gain, generalised (model form alone: largest, bar) | p (Holm) | significant | params |",
               "|---|---:|---:|---:|---:|---:|---|---|"]
     for c in rep["candidates"]:
         lo, hi = c["heldout_gap_band"]
         lines.append(f"| {c['effect']} | {_fmt(c['cross_validated_gap'])} | {_fmt(c['heldout_gap'])} "
                      f"({_fmt(lo)}-{_fmt(hi)}) | "
-                     f"{_fmt(c['gain_over_recalibration'])} | {_fmt(c['fit_gain'])} "
+                     f"{_fmt(c['gain_over_recalibration'])} ({_fmt(c['min_gain'])}) | {_fmt(c['fit_gain'])} "
                      f"({_fmt(c['model_form_gain'])}, {_fmt(c['model_form_bar'])}) | "
                      f"{c['p_value']:.2g} | "
                      f"{'yes' if c['significant'] else 'no: ' + _failed(c)} | "
