@@ -232,6 +232,29 @@ def test_a_plugin_reusing_a_builtin_id_is_refused(monkeypatch):
         load_effects()
 
 
+def test_scanned_parameters_are_swept_until_none_moves(monkeypatch):
+    """Two mount resonances: one coordinate sweep stops in the wrong basin, the next ones
+    find the better probe."""
+    from types import SimpleNamespace
+
+    from hwm_sim.apps.diagnosis import fit as fit_mod
+
+    effect = load_effects()["cabinet_compliance"]
+    step = 2e-5 / 8
+    # probe chi-square by grid index (x, y): x alone is best at 2, then y at 4 with x at 2, and
+    # only a second sweep moves x on to 4
+    table = {(2, 0): 50.0, (2, 4): 40.0, (4, 4): 10.0}
+
+    def chi(p):
+        return table.get((round(p["compliance_x_m_N"] / step), round(p["compliance_y_m_N"] / step)), 100.0)
+    monkeypatch.setattr(fit_mod, "simulate_features",
+                        lambda replayer, runs, parts_list, workers: [{"chi": chi(p[0][1])} for p in parts_list])
+    target = SimpleNamespace(runs=[], residual=lambda f: np.array([f["chi"]]))
+    spec = fit_mod.Spec([effect], [effect.id], {effect.id: effect.null_params()})
+    start = fit_mod.probe_start(None, target, spec, effect).start[effect.id]
+    assert start == pytest.approx({"compliance_x_m_N": 4 * step, "compliance_y_m_N": 4 * step})
+
+
 def test_a_scanned_parameter_is_probed_across_its_range(monkeypatch):
     """cabinet_compliance moves the mount resonance through the operating speeds: its fit
     starts from the best of probes over the whole range, not only null +- typical."""

@@ -16,6 +16,8 @@ from hwm_sim.apps.diagnosis.replay import Replayer
 from hwm_sim.core.batch import run_batch
 
 MAX_EVALUATIONS = 10
+# coordinate sweeps over an effect's scanned parameters (probe_start), at most
+MAX_SWEEPS = 4
 
 
 @dataclass
@@ -178,8 +180,11 @@ def probe_start(replayer: Replayer, target: Target, spec: Spec, effect, workers:
     spread over each side of its range).  A coarse look before the local fit, because some
     effects respond far from linearly (a mount resonance crossing the running speed) and their
     gradient at the null says little about where the fit should go.  With several scanned
-    parameters, each is then scanned again with the others at the best point so far (one
-    coordinate sweep): two resonances together are not found one at a time."""
+    parameters, each is then scanned again with the others at the best point so far, sweep
+    after sweep until one moves none of them: two resonances together are not found one at a
+    time, nor in one sweep (50873/3 of the gap benchmark: one sweep left the cabinet
+    compliances at 2.5 and 5 um/N, in the wrong basin, where 5 and 5 probe 2.6 times better
+    and the hidden 5.7 and 6.0 lie)."""
     def best_of(probes: list[dict], incumbent: tuple[float, dict] | None) -> tuple[float, dict]:
         variants = [Spec(spec.effects, spec.free, {**spec.start, effect.id: p}) for p in probes]
         feats = simulate_features(replayer, target.runs, [v.parts(v.x0()) for v in variants], workers)
@@ -191,10 +196,13 @@ def probe_start(replayer: Replayer, target: Target, spec: Spec, effect, workers:
     start = dict(spec.start[effect.id])
     best = best_of([start] + [{**start, q.name: v} for q in effect.params for v in _probe_values(q)], None)
     scanned = [q for q in effect.params if q.scan]
-    if len(scanned) > 1:
+    for _ in range(MAX_SWEEPS if len(scanned) > 1 else 0):
+        before = best[1]
         for q in scanned:
             best = best_of([{**best[1], q.name: v} for v in [q.null, *_probe_values(q)] if v != best[1][q.name]],
                            best)
+        if best[1] == before:
+            break
     return Spec(spec.effects, spec.free, {**spec.start, effect.id: best[1]})
 
 
