@@ -232,18 +232,17 @@ def test_a_plugin_reusing_a_builtin_id_is_refused(monkeypatch):
         load_effects()
 
 
-def test_scanned_parameters_are_swept_until_none_moves(monkeypatch):
-    """Two mount resonances: one coordinate sweep stops in the wrong basin, the next ones
-    find the better probe."""
+def test_two_scanned_parameters_are_probed_on_a_full_grid(monkeypatch):
+    """Two mount resonances: from the best of each alone, neither coordinate improves on its
+    own, and only the grid finds the better probe."""
     from types import SimpleNamespace
 
     from hwm_sim.apps.diagnosis import fit as fit_mod
 
     effect = load_effects()["cabinet_compliance"]
     step = 2e-5 / 8
-    # probe chi-square by grid index (x, y): x alone is best at 2, then y at 4 with x at 2, and
-    # only a second sweep moves x on to 4
-    table = {(2, 0): 50.0, (2, 4): 40.0, (4, 4): 10.0}
+    # probe chi-square by grid index (x, y)
+    table = {(2, 0): 50.0, (4, 4): 10.0}
 
     def chi(p):
         return table.get((round(p["compliance_x_m_N"] / step), round(p["compliance_y_m_N"] / step)), 100.0)
@@ -270,5 +269,5 @@ def test_a_scanned_parameter_is_probed_across_its_range(monkeypatch):
     for name in ("compliance_x_m_N", "compliance_y_m_N"):
         alone = sorted({p[name] for p in probed if p[name] > 0})
         np.testing.assert_allclose(alone, 2e-5 * np.arange(1, 9) / 8)
-    # 1 + 8 + 8 one at a time, then each again (8 other values + the null) at the best so far
-    assert probed[0] == effect.null_params() and len(probed) == 17 + 2 * 8
+    # the null and every pair of the 8 values each side (0 is the lower bound) of either
+    assert probed[0] == effect.null_params() and len(probed) == 9 * 9

@@ -7,6 +7,7 @@ Parameters are scaled by their bound range, so one tolerance fits all units.
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,8 +17,6 @@ from hwm_sim.apps.diagnosis.replay import Replayer
 from hwm_sim.core.batch import run_batch
 
 MAX_EVALUATIONS = 10
-# coordinate sweeps over an effect's scanned parameters (probe_start), at most
-MAX_SWEEPS = 4
 
 
 @dataclass
@@ -175,35 +174,25 @@ def _probe_values(q) -> list[float]:
 
 
 def probe_start(replayer: Replayer, target: Target, spec: Spec, effect, workers: int | None = 1) -> Spec:
-    """``spec`` started at the best of: the null, and each of ``effect``'s parameters alone at
-    null +- its typical deviation (or, for a parameter with ``scan``, at that many points
-    spread over each side of its range).  A coarse look before the local fit, because some
-    effects respond far from linearly (a mount resonance crossing the running speed) and their
-    gradient at the null says little about where the fit should go.  With several scanned
-    parameters, each is then scanned again with the others at the best point so far, sweep
-    after sweep until one moves none of them: two resonances together are not found one at a
-    time, nor in one sweep (50873/3 of the gap benchmark: one sweep left the cabinet
-    compliances at 2.5 and 5 um/N, in the wrong basin, where 5 and 5 probe 2.6 times better
-    and the hidden 5.7 and 6.0 lie)."""
-    def best_of(probes: list[dict], incumbent: tuple[float, dict] | None) -> tuple[float, dict]:
-        variants = [Spec(spec.effects, spec.free, {**spec.start, effect.id: p}) for p in probes]
-        feats = simulate_features(replayer, target.runs, [v.parts(v.x0()) for v in variants], workers)
-        scored = [(float(np.sum(target.residual(f) ** 2)), p) for f, p in zip(feats, probes)]
-        if incumbent is not None:
-            scored.insert(0, incumbent)
-        return min(scored, key=lambda cp: cp[0])
-
+    """``spec`` started at the best of: the null, each of ``effect``'s parameters alone at null
+    +- its typical deviation, and, for parameters with ``scan``, that many points spread over
+    each side of their range, on a full grid when there are several.  A coarse look before the
+    local fit, because some effects respond far from linearly (a mount resonance crossing the
+    running speed) and their gradient at the null says little about where the fit should go.
+    Two resonances together are not found one at a time, nor by sweeping one coordinate after
+    the other: in the gap benchmark's 50873/18 the sweeps stopped at cabinet compliances of 10
+    and 0 um/N, in the wrong basin, where the grid point 7.5 and 7.5 probes 4 times better and
+    the hidden 8.7 and 6.8 lie."""
     start = dict(spec.start[effect.id])
-    best = best_of([start] + [{**start, q.name: v} for q in effect.params for v in _probe_values(q)], None)
     scanned = [q for q in effect.params if q.scan]
-    for _ in range(MAX_SWEEPS if len(scanned) > 1 else 0):
-        before = best[1]
-        for q in scanned:
-            best = best_of([{**best[1], q.name: v} for v in [q.null, *_probe_values(q)] if v != best[1][q.name]],
-                           best)
-        if best[1] == before:
-            break
-    return Spec(spec.effects, spec.free, {**spec.start, effect.id: best[1]})
+    grid = [dict(zip([q.name for q in scanned], values))
+            for values in itertools.product(*[[q.null, *_probe_values(q)] for q in scanned])]
+    probes = [{**start, **g} for g in grid] or [start]
+    probes += [{**start, q.name: v} for q in effect.params if not q.scan for v in _probe_values(q)]
+    variants = [Spec(spec.effects, spec.free, {**spec.start, effect.id: p}) for p in probes]
+    feats = simulate_features(replayer, target.runs, [v.parts(v.x0()) for v in variants], workers)
+    chi2 = [float(np.sum(target.residual(f) ** 2)) for f in feats]
+    return variants[int(np.argmin(chi2))]
 
 
 def evaluate(replayer: Replayer, target: Target, parts, workers: int | None = 1) -> np.ndarray:
