@@ -269,5 +269,5 @@ def test_a_scanned_parameter_is_probed_across_its_range(monkeypatch):
     for name in ("compliance_x_m_N", "compliance_y_m_N"):
         alone = sorted({p[name] for p in probed if p[name] > 0})
         np.testing.assert_allclose(alone, 2e-5 * np.arange(1, 9) / 8)
-    # the null and every pair of the 8 values each side (0 is the lower bound) of either
+    # every pair of the null and the 8 values above it (0 is also the lower bound): a 9 x 9 grid
     assert probed[0] == effect.null_params() and len(probed) == 9 * 9

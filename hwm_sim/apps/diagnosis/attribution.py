@@ -17,10 +17,9 @@
    candidate gains on model form alone (:meth:`Diagnosis._model_form_gains`,
    :func:`model_form_bar`), both gains taken with the declared model form as a covariance
    (:class:`~.tolerance.Whitening`).  An effect whose fitted parameters sit at their null is
-   never named.  Candidates whose validation fit cannot be
-   told from the best-ranked one's (F test at ``AMBIGUITY_P``) are reported together as
-   ambiguous, and the one of them with the fewest parameters is named
-   (:meth:`Diagnosis._simplest`).
+   never named.  Candidates whose validation fit cannot be told from the best-ranked one's (F
+   test at ``AMBIGUITY_P``) are reported together as ambiguous, and the one of them with the
+   fewest parameters is named (:meth:`Diagnosis._simplest`).
 5. Forward selection: only while the chosen effect leaves a validation residual beyond noise
    plus tolerance, every other candidate not ambiguous with it is tried on top of it and
    kept under the same tests against the one-effect model, on the validation runs.  That

@@ -187,7 +187,7 @@ def probe_start(replayer: Replayer, target: Target, spec: Spec, effect, workers:
     scanned = [q for q in effect.params if q.scan]
     grid = [dict(zip([q.name for q in scanned], values))
             for values in itertools.product(*[[q.null, *_probe_values(q)] for q in scanned])]
-    probes = [{**start, **g} for g in grid] or [start]
+    probes = [{**start, **g} for g in grid]      # no scanned parameter: the one empty grid point
     probes += [{**start, q.name: v} for q in effect.params if not q.scan for v in _probe_values(q)]
     variants = [Spec(spec.effects, spec.free, {**spec.start, effect.id: p}) for p in probes]
     feats = simulate_features(replayer, target.runs, [v.parts(v.x0()) for v in variants], workers)
