@@ -240,6 +240,39 @@ def test_an_effect_whose_parameters_cannot_be_told_jointly_from_their_null_is_no
     assert kept == [] and {q.effect for q in refused} == {"b"} and final.parts == ["recal"] and params == []
 
 
+def test_when_the_first_effect_cannot_be_told_from_no_effect_the_next_significant_one_is_tried(monkeypatch,
+                                                                                                  by_label):
+    d, said = by_label({"nominal": np.full(20, 10.0), "recal": np.full(20, 1.5)}), []
+    d.log = said.append
+    monkeypatch.setattr(d, "_on_train", lambda fits: fits, raising=False)
+    d.t_val = None
+    monkeypatch.setattr(attribution, "statistic", lambda target, r: 0.0)    # nothing left for a second effect
+    values = {"a": (0.1, 1.0), "b": (0.2, 1.0), "c": (5.0, 1.0), "weak": (9.0, 1.0)}
+
+    def named_params(f, selected):
+        params = [NamedParam(e, "k", *values[e][:2], 0.0, 0.0, -10.0, 10.0, 0.0) for e in selected]
+        return params, null_tests(params, np.eye(len(params)), list(range(len(params))))
+    monkeypatch.setattr(d, "_named_params", named_params, raising=False)
+
+    def ranked(*names):
+        out = [_candidate(n, 1, 100.0 * 3 ** i, significant=n != "weak") for i, n in enumerate(names)]
+        for c in out:
+            c.fit = _fit(c.name)
+        return out
+    # a (0.1 standard errors off its null) and b (0.2) are refused in turn, c is named
+    cands = ranked("a", "b", "weak", "c")
+    sel, _, final, kept, params, refused, tests = d._choose(_fit("recal"), cands, cands)
+    assert kept == sel.effects == ["c"] and final.parts == ["c"] and [q.effect for q in params] == ["c"]
+    assert [q.effect for q in refused] == ["a", "b"] and [t.effect for t in tests] == ["a", "b", "c"]
+    assert said.count("the next significant candidate is tried in place of a") == 1
+    # never a candidate that is not significant: with b refused, nothing is named
+    cands = ranked("a", "b", "weak")
+    sel, recal, final, kept, params, refused, _ = d._choose(_fit("recal"), cands, cands)
+    assert kept == [] and params == [] and final is recal and [q.effect for q in refused] == ["a", "b"]
+    v = d._result(Split([], [], []), recal, final, cands, [], [], [], [], [], refused, 0.0).verdict
+    assert v.indistinct == ["a", "b"] and "a, then b won the selection" in v.reason
+
+
 def _drift(value: tuple[float, float]) -> list[NamedParam]:
     return [NamedParam("damper_drift", name, v, 1.0, 0.0, 0.0, -10.0, 10.0, 0.0)
             for name, v in zip(("viscous", "stribeck"), value)]

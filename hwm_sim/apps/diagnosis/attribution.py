@@ -264,9 +264,12 @@ def _why_none(rejected: list[str], test_gain: float, indistinct: list[str], best
         return (f"{lead}{' + '.join(rejected)} won on the validation runs but "
                 f"{'shrinks' if len(rejected) == 1 else 'shrink'} the test-run gap beyond recalibration by "
                 f"{100 * test_gain:.0f} % (named from {100 * MIN_GAIN:.0f} %), so no effect is named")
+    if len(indistinct) == 1:
+        return (f"{lead}{indistinct[0]} won the selection, but its parameters cannot be told jointly from their "
+                f"null (at {100 * NULL_LEVEL:.1f} % confidence), so no effect is named")
     if indistinct:
-        return (f"{lead}{' + '.join(indistinct)} won the selection, but the parameters of {indistinct[0]} cannot be "
-                f"told jointly from their null (at {100 * NULL_LEVEL:.1f} % confidence), so no effect is named")
+        return (f"{lead}{', then '.join(indistinct)} won the selection, but the parameters of each cannot be told "
+                f"jointly from their null (at {100 * NULL_LEVEL:.1f} % confidence), so no effect is named")
     if best is None:
         return "no candidate effect is significant"
     return f"no candidate effect is significant (the best ranked, {best.name}, fails on {best.shortfall})"
@@ -557,6 +560,16 @@ def localise(target: Target, r: np.ndarray, top: int = 3) -> list[dict]:
     return out
 
 
+@dataclass
+class Selection:
+    """What the selection on the fit and validation runs chose (3c, steps 3-5)."""
+    effects: list[str]                    # the first effect, and a second on top of it
+    ambiguous: list[str]                  # what the data cannot tell from the first
+    second_ambiguous: list[str]           # ... and from the second
+    second: list[Candidate]               # the second-effect tries, scored
+    fits: dict                            # every candidate's and try's fit, by its effects
+
+
 class Diagnosis:
     """One diagnosis of a loaded data set; :meth:`run` returns a :class:`Result`."""
 
@@ -763,17 +776,50 @@ class Diagnosis:
                      f"p {s.p_adjusted:.2g}  fit-run gain "
                      f"{s.fit_gain:.2f} (model form alone up to {s.model_form_gain:.2f}, bar {s.model_form_bar:.2f})"
                      f"{'  significant' if s.significant else ''}{'  (at its null)' if s.at_null else ''}")
-        val_threshold = self.val_threshold = self.tolerance.threshold(self.t_val)
+        self.val_threshold = self.tolerance.threshold(self.t_val)
+        sel, recal_final, final_fit, selected, params, refused, tests = self._choose(recal_fit, ranked, scored)
+        second, fits = sel.second, sel.fits
+        ambiguous, second_ambiguous = (sel.ambiguous if selected else []), sel.second_ambiguous
+        if selected != sel.effects:
+            second_ambiguous = []
+        first_alone = (lambda first=selected[0]: self._first_alone(fits, first)) if len(selected) == 2 else None
+        return self._result(split, recal_final, final_fit, ranked, second, selected, ambiguous, second_ambiguous,
+                            params, refused, t_start, first_alone, tests)
+
+    def _choose(self, recal_fit: Fit, ranked: list[Candidate], scored: list[Candidate]
+                ) -> tuple[Selection, Fit, Fit, list[str], list[NamedParam], list[NamedParam], list[NullTest]]:
+        """The selection, and what :meth:`_named` makes of it: when the data cannot tell the
+        first effect's parameters from their null, it is not named, and the next significant
+        candidate is tried in its place (the gap benchmark's 50873/1: geometry_error refused,
+        ranked ahead of the hidden sensor_dynamics), until one is named or none is left.  The
+        refused effects' parameters and null tests are all kept for the report."""
+        pool, refused, tests = [s for s in ranked if s.significant], [], []
+        while True:
+            sel = self._select(pool, ranked, scored, _effects_of(refused))
+            recal_final, final_fit, kept, params, newly_refused, new_tests = self._named(recal_fit, sel.fits,
+                                                                                         sel.effects)
+            refused, tests = refused + newly_refused, tests + new_tests
+            pool = [s for s in pool if s.name != sel.effects[0]] if sel.effects and not kept else []
+            if not pool:
+                return sel, recal_final, final_fit, kept, params, refused, tests
+            self.log(f"the next significant candidate is tried in place of {sel.effects[0]}")
+
+    def _select(self, pool: list[Candidate], ranked: list[Candidate], scored: list[Candidate],
+                refused: list[str]) -> Selection:
+        """The effects selected from the significant candidates ``pool`` (the best by
+        cross-validated gap, or the simplest of those the data cannot tell from it, then a
+        second one on top if a residual beyond the threshold is left, never one of the
+        ``refused``), what each was ambiguous with, the second-effect tries, and every fit by
+        its effects."""
         selected, ambiguous, second_ambiguous, second = [], [], [], []
         best_fit: Fit | None = None        # the first effect's fit, polished once more for a second
-        significant = [s for s in ranked if s.significant]
-        if significant:
-            best, ambiguous = self._simplest(significant[0], ranked)
+        if pool:
+            best, ambiguous = self._simplest(pool[0], pool)
             selected = [best.name]
-            tries = second_tries(ranked, best, ambiguous)
+            tries = [t for t in second_tries(ranked, best, ambiguous) if t not in refused]
             self.log(f"validation gap left by {best.name}: {best.val_gap:.3g}, statistic "
-                     f"{statistic(self.t_val, best.r_val):.3g} (explained below {val_threshold:.3g})")
-            if tries and statistic(self.t_val, best.r_val) > val_threshold:
+                     f"{statistic(self.t_val, best.r_val):.3g} (explained below {self.val_threshold:.3g})")
+            if tries and statistic(self.t_val, best.r_val) > self.val_threshold:
                 best_fit, second = self._second(best, tries)
                 chosen = [s for s in sorted(second, key=lambda s: s.cv_gap) if s.significant]
                 if chosen:
@@ -782,13 +828,7 @@ class Diagnosis:
         fits = {s.effects: s.fit for s in [*scored, *second]}
         if best_fit is not None:
             fits[(selected[0],)] = best_fit
-        recal_final, final_fit, kept, params, refused, tests = self._named(recal_fit, fits, selected)
-        if kept != selected:
-            selected, second_ambiguous = kept, []
-            ambiguous = ambiguous if kept else []
-        first_alone = (lambda first=selected[0]: self._first_alone(fits, first)) if len(selected) == 2 else None
-        return self._result(split, recal_final, final_fit, ranked, second, selected, ambiguous, second_ambiguous,
-                            params, refused, t_start, first_alone, tests)
+        return Selection(selected, ambiguous, second_ambiguous, second, fits)
 
     def _named(self, recal_fit: Fit, fits: dict, selected: list[str]
                ) -> tuple[Fit, Fit, list[str], list[NamedParam], list[NamedParam], list[NullTest]]:
@@ -808,7 +848,7 @@ class Diagnosis:
             return recal_final, final_fit, selected, params, [], tests
         kept = selected[:1] if selected[0] not in indistinct else []
         self.log(f"{' + '.join(indistinct)}: the data cannot tell its parameters from their null, so "
-                 f"{'only ' + kept[0] + ' is' if kept else 'no effect is'} named")
+                 f"{'only ' + kept[0] + ' is named' if kept else 'it is not named'}")
         final_fit = self._first_alone(fits, kept[0]) if kept else recal_final
         refused = [q for q in params if q.effect in indistinct]
         kept_params, kept_tests = self._named_params(final_fit, kept)
