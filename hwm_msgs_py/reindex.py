@@ -81,13 +81,27 @@ def is_cut_short(bag: Path) -> bool:
     return bool(_cut_files(bag))
 
 
+def _is_bag(folder: Path) -> bool:
+    return (folder / "metadata.yaml").is_file()
+
+
+def folder_of_bags(path: Path) -> BagError | None:
+    """The error to raise when ``path``, given as one bag, is a folder of bags (a data set)."""
+    bags = sorted(p.name for p in path.iterdir() if p.is_dir() and _is_bag(p)) if path.is_dir() else []
+    if _is_bag(path) or not bags:
+        return None
+    return BagError(f"{path}: not a bag but a folder of {len(bags)} bags ({', '.join(bags[:3])}"
+                    f"{', ...' if len(bags) > 3 else ''}): a data set, to be given whole where one is asked for")
+
+
 def unfinished_files(bag: Path, *, unseen: bool = False) -> list[Path]:
     """The recorder's open files (``<bag>/<stem>/<stem>.mcap``) that no top-level file replaces:
     a killed recording whose tail metadata.yaml does not list.  ``unseen``: only those that no
-    reindex has looked at yet."""
+    reindex has looked at yet.  A folder with a metadata.yaml of its own is a bag, not an open
+    file (``bag`` is then a folder of bags, a data set, and not a bag itself)."""
     seen = _cut_files(bag) if unseen else set()
     out = []
-    for sub in sorted(p for p in bag.iterdir() if p.is_dir()):
+    for sub in sorted(p for p in bag.iterdir() if p.is_dir() and not _is_bag(p)):
         inner = sub / f"{sub.name}.mcap"
         if inner.is_file() and not (bag / inner.name).exists() and str(inner.relative_to(bag)) not in seen:
             out.append(inner)
@@ -218,7 +232,7 @@ def reindex(bag: str | Path) -> ReindexResult:
         raise BagError(f"{bag}: not a bag directory")
     pairs = _bag_files(bag)
     if not pairs:
-        raise BagError(f"{bag}: no .mcap files to index")
+        raise folder_of_bags(bag) or BagError(f"{bag}: no .mcap files to index")
     notes: list[str] = []
     cut: list[str] = []
     files = [f for f in (_index_one(bag, src, usable, notes, cut) for src, usable in pairs) if f is not None]

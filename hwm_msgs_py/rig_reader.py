@@ -22,7 +22,7 @@ from hwm_sim.core.samples import RigSamples
 from .cdr_columns import columns_from_cdr
 from .contract import ContractError, layout_elements, topic_in_bag, validate_run_info
 from .errors import BagError, HwmDataError
-from .reindex import is_cut_short, unfinished_files
+from .reindex import folder_of_bags, is_cut_short, unfinished_files
 from .rig_assembly import rig_channels, rig_from_columns
 from .topics import RUN_INFO, STRING
 from .typestore import deserialize, typestore
@@ -55,6 +55,9 @@ def _open(path: Path) -> Iterator[Reader]:
     if not path.exists():
         raise BagError(f"{path}: no such bag")
     if path.is_dir() and not (path / "metadata.yaml").exists():
+        nested = folder_of_bags(path)
+        if nested:
+            raise nested
         if any(path.glob("*.mcap")) or any(path.glob("*/*.mcap")):
             raise BagError(f"{path}: no metadata.yaml, but .mcap files (a recorder that was killed leaves its bag "
                            f"so): run `hwm reindex {path}` to index what they hold")

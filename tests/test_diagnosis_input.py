@@ -10,6 +10,8 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 
 from hwm_msgs_py.bag import write_samples_bag
 from hwm_msgs_py.convert import rig_series
+from hwm_msgs_py.errors import BagError
+from hwm_msgs_py.reindex import reindex
 from hwm_msgs_py.rig_reader import list_topics, read_rig_bag
 from hwm_msgs_py.typestore import typestore
 from hwm_sim.apps.diagnosis import diagnose
@@ -107,6 +109,23 @@ def test_empty_or_unusable_folders_stop_with_a_message(tmp_path, rig):
     with pytest.raises(DiagnosisInputError, match="no usable run"):
         load_bags(tmp_path, CFG)
     assert main(["diagnose", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o")]) == 2
+
+
+def test_the_folder_above_a_data_set_is_named_as_such(tmp_path, rig):
+    # a data set's bags are <run>/<run>.mcap beside their metadata.yaml, which is also where the
+    # recorder keeps its open file: not a killed recording, and not a bag
+    for run_id in ("a", "b"):
+        _write(tmp_path / "data" / run_id, _with_id(rig, run_id))
+    with pytest.raises(DiagnosisInputError) as err:
+        load_bags(tmp_path, CFG)
+    assert f"{tmp_path / 'data'}: not a bag but a folder of 2 bags (a, b): a data set" in str(err.value)
+    assert "never closed" not in str(err.value) and "reindex" not in str(err.value)
+    assert len(load_bags(tmp_path / "data", CFG).runs) == 2
+    # nor does reindex take the data set for a killed recording and write into it
+    before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+    with pytest.raises(BagError, match="not a bag but a folder of 2 bags"):
+        reindex(tmp_path / "data")
+    assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before
 
 
 def test_summary_csv_problems_are_located(tmp_path):
