@@ -594,10 +594,14 @@ class Diagnosis:
         state["mapper"], state["log"] = None, _quiet
         return state
 
-    def _fit(self, target: Target, spec: Spec, base: Fit | None = None, polish: bool = False) -> Fit:
+    def _fit(self, target: Target, spec: Spec, base: Fit | None = None, polish: bool = False,
+             alone: bool = False) -> Fit:
+        """``alone``: a fit that nothing runs beside, its simulations spread over every worker
+        (inside the mapper's tasks, one each)."""
+        workers = self.workers if alone else 1
         if polish:
-            return fit(self.replayer, target, spec, workers=1, max_evaluations=POLISH_EVALUATIONS)
-        return fit(self.replayer, target, spec, workers=1, known_columns=None if base is None else base.jac)
+            return fit(self.replayer, target, spec, workers=workers, max_evaluations=POLISH_EVALUATIONS)
+        return fit(self.replayer, target, spec, workers=workers, known_columns=None if base is None else base.jac)
 
     def _score(self, effects: tuple, f: Fit, ref_fit: Fit, ref_val: np.ndarray, p_extra: int,
                ref_jac_val: np.ndarray | None) -> Candidate:
@@ -750,13 +754,16 @@ class Diagnosis:
         self.log(f"{len(self.loaded.runs)} runs: {len(split.fit)} fit, {len(split.validation)} validation, "
                  f"{len(split.test)} test; {len(self.t_fit.keys)} fit features")
         recal_spec = Spec([self.recal], [self.recal.id], {self.recal.id: self.recal.null_params()})
-        recal_fit = self._fit(self.t_fit, recal_spec)
+        recal_fit = self._fit(self.t_fit, recal_spec, alone=True)
         recal_val = evaluate(self.replayer, self.t_val, recal_fit.parts)
         recal_jac_val = self._validation_jacobian(recal_fit, recal_val, None)
         gaps = self.val_gaps = BaselineGaps(gap(evaluate(self.replayer, self.t_val, [])), gap(recal_val),
                                             self._cross_validated_gap(recal_fit, recal_val, recal_jac_val))
         self.log(f"validation gap nominal {gaps.nominal_val_gap:.3g}, recalibrated {gaps.recal_val_gap:.3g}; "
                  f"cross-validated recalibrated {gaps.recal_cv_gap:.3g} (noise + tolerance units)")
+
+        # the candidate fits are most of a diagnosis: a line as each one ends (quiet on Dask workers)
+        self.log(f"fitting {len(self.candidates)} candidate effects on the fit runs")
 
         def candidate(cid):
             eff = self.effects[cid]
@@ -765,7 +772,9 @@ class Diagnosis:
             spec = Spec([self.recal, eff], [self.recal.id, cid],
                         {self.recal.id: self.recal.null_params(), cid: eff.null_params()})
             f = self._fit(self.t_fit, probe_start(self.replayer, self.t_fit, spec, eff), recal_fit)
-            return self._score((cid,), f, recal_fit, recal_val, len(eff.params), recal_jac_val)
+            scored = self._score((cid,), f, recal_fit, recal_val, len(eff.params), recal_jac_val)
+            self.log(f"  {cid} fitted")
+            return scored
 
         scored = self.mapper(candidate, self.candidates)
         self._judge(scored)
@@ -993,11 +1002,13 @@ class Diagnosis:
         first (one more polish of ``best``), or that convergence is credited to the second."""
         first = self.effects[best.name]
         again = self._fit(self.t_fit, Spec(best.fit.spec.effects, best.fit.spec.free, best.fit.values()),
-                          polish=True)
+                          polish=True, alone=True)
         base_fit = again if again.chi2 < best.fit.chi2 else best.fit
         base_val = evaluate(self.replayer, self.t_val, base_fit.parts) if base_fit is again else best.r_val
         self.log(f"{best.name} polished once more as the reference: fit-run chi-square {best.fit.chi2:.4g} -> "
                  f"{base_fit.chi2:.4g}, validation gap {best.val_gap:.3g} -> {gap(base_val):.3g}")
+
+        self.log(f"fitting {len(tries)} candidate effects on top of {first.id}")
 
         def add(cid):
             eff = self.effects[cid]
@@ -1005,8 +1016,10 @@ class Diagnosis:
             start[cid] = eff.null_params()
             spec = probe_start(self.replayer, self.t_fit, Spec([self.recal, first, eff],
                                                                [self.recal.id, first.id, cid], start), eff)
-            return self._score((first.id, cid), self._fit(self.t_fit, spec, base_fit), base_fit, base_val,
-                               len(eff.params), best.jac_val)
+            scored = self._score((first.id, cid), self._fit(self.t_fit, spec, base_fit), base_fit, base_val,
+                                 len(eff.params), best.jac_val)
+            self.log(f"  + {cid} fitted")
+            return scored
 
         scored = self.mapper(add, tries)
         self._judge(scored)
