@@ -248,6 +248,14 @@ def test_an_interrupted_run_starts_no_more_cases():
         raise KeyboardInterrupt
     # a plain pool runs all 20 (10 s) before letting go
     assert time.perf_counter() - t0 < 5
+    # nor does it wait for a case in flight, whose result nothing would keep
+    t0 = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt), _CasePool(max_workers=1) as pool:
+        cases = pool.map(time.sleep, [0.1, 60.0])
+        next(cases)
+        time.sleep(1.0)                 # the second is running now
+        raise KeyboardInterrupt
+    assert time.perf_counter() - t0 < 30
 
 
 def test_a_dead_worker_stops_the_tier_with_a_clear_error_and_keeps_the_finished_cases(tmp_path, monkeypatch):

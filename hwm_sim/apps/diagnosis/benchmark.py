@@ -422,9 +422,14 @@ def _finished_cases(path: Path, seed: int, hidden: list[list[str]], ids: list[st
 
 class _CasePool(ProcessPoolExecutor):
     """Processes for the cases; an interrupted run cancels the cases not yet started (a plain
-    pool would run every one of them before letting go)."""
+    pool would run every one of them before letting go) and stops those in flight: their
+    results can no longer reach results.jsonl, and a case takes minutes (``--resume`` makes
+    them again from scratch)."""
 
     def __exit__(self, exc_type, exc, tb):
+        if exc_type is not None:
+            for proc in list((self._processes or {}).values()):
+                proc.terminate()
         self.shutdown(wait=True, cancel_futures=exc_type is not None)
         return False
 
