@@ -244,7 +244,12 @@ def test_when_the_first_effect_cannot_be_told_from_no_effect_the_next_significan
                                                                                                   by_label):
     d, said = by_label({"nominal": np.full(20, 10.0), "recal": np.full(20, 1.5)}), []
     d.log = said.append
-    monkeypatch.setattr(d, "_on_train", lambda fits: fits, raising=False)
+    refitted = []
+
+    def on_train(fits):
+        refitted.extend(f.parts[0] for f in fits)
+        return fits
+    monkeypatch.setattr(d, "_on_train", on_train, raising=False)
     d.t_val = None
     monkeypatch.setattr(attribution, "statistic", lambda target, r: 0.0)    # nothing left for a second effect
     values = {"a": (0.1, 1.0), "b": (0.2, 1.0), "c": (5.0, 1.0), "weak": (9.0, 1.0)}
@@ -265,6 +270,8 @@ def test_when_the_first_effect_cannot_be_told_from_no_effect_the_next_significan
     assert kept == sel.effects == ["c"] and final.parts == ["c"] and [q.effect for q in params] == ["c"]
     assert [q.effect for q in refused] == ["a", "b"] and [t.effect for t in tests] == ["a", "b", "c"]
     assert said.count("the next significant candidate is tried in place of a") == 1
+    # the baseline is refitted on the training runs once, not once per candidate tried
+    assert refitted == ["recal", "a", "b", "c"]
     # never a candidate that is not significant: with b refused, nothing is named
     cands = ranked("a", "b", "weak")
     sel, recal, final, kept, params, refused, _ = d._choose(_fit("recal"), cands, cands)

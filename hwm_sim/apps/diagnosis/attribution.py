@@ -803,10 +803,11 @@ class Diagnosis:
         ranked ahead of the hidden sensor_dynamics), until one is named or none is left.  The
         refused effects' parameters and null tests are all kept for the report."""
         pool, refused, tests = [s for s in ranked if s.significant], [], []
+        recal_final: Fit | None = None
         while True:
             sel = self._select(pool, ranked, scored, _effects_of(refused))
             recal_final, final_fit, kept, params, newly_refused, new_tests = self._named(recal_fit, sel.fits,
-                                                                                         sel.effects)
+                                                                                         sel.effects, recal_final)
             refused, tests = refused + newly_refused, tests + new_tests
             pool = [s for s in pool if s.name != sel.effects[0]] if sel.effects and not kept else []
             if not pool:
@@ -839,14 +840,20 @@ class Diagnosis:
             fits[(selected[0],)] = best_fit
         return Selection(selected, ambiguous, second_ambiguous, second, fits)
 
-    def _named(self, recal_fit: Fit, fits: dict, selected: list[str]
+    def _named(self, recal_fit: Fit, fits: dict, selected: list[str], recal_final: Fit | None = None
                ) -> tuple[Fit, Fit, list[str], list[NamedParam], list[NamedParam], list[NullTest]]:
         """The baseline and the ``selected`` model (``fits`` by effects) refitted on every training
         run, the effects that stay named, their parameters, the parameters of those that do not,
         and the null tests of both: an effect the data cannot tell from no effect
         (:class:`NullTest`) is not named.  A second effect was judged on top of the first, so it
-        goes with it."""
-        recal_final, *chosen = self._on_train([recal_fit] + ([fits[tuple(selected)]] if selected else []))
+        goes with it.  ``recal_final``: the baseline already refitted (by an earlier call), not
+        refitted again."""
+        todo = ([] if recal_final is not None else [recal_fit]) + ([fits[tuple(selected)]] if selected else [])
+        refitted = self._on_train(todo)
+        if recal_final is None:
+            recal_final, *chosen = refitted
+        else:
+            chosen = refitted
         final_fit = chosen[0] if chosen else recal_final
         params, tests = self._named_params(final_fit, selected)
         for t in tests:

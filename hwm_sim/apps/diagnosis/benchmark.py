@@ -428,6 +428,7 @@ class _CasePool(ProcessPoolExecutor):
 
     def __exit__(self, exc_type, exc, tb):
         if exc_type is not None:
+            # the executor has no public way to stop its workers before Python 3.14
             for proc in list((self._processes or {}).values()):
                 proc.terminate()
         self.shutdown(wait=True, cancel_futures=exc_type is not None)
