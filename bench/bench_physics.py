@@ -1,21 +1,27 @@
 """Physics speed, measured side by side in one run (no figure here is typed in).
 
-    .venv/bin/python bench/bench_physics.py [--repeat 5] [--runs 16]
+    .venv/bin/python bench/bench_physics.py [--repeat 5] [--runs 16] [--baseline TREE]
 
 Prints, for a 15 s spin-up to 610.99 rpm with Model 1:
 * the fixed-step RK4 at the configured step: wall time (best of --repeat), real-time factor,
   and its amplitude error against a converged reference (RK4 at 1/10 of the step);
 * scipy solve_ivp DOP853 on the same equations (rtol 1e-8): wall time, and the ratio;
-* a batch of --runs runs on 1 thread and on every core: runs per second and the speed-up.
+* a batch of --runs runs on 1 thread and on every core: runs per second and the speed-up;
+* with ``--baseline TREE`` (e.g. a git worktree of an older commit), the RK4 run of this tree and
+  of that one, each in processes of its own started in its tree, alternating, and the ratio.
 
 ``hwm simulate`` from process start to a written bag is bench/bench_simulate.py.
 """
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import os
+import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -29,6 +35,27 @@ from hwm_sim.core.spin_profile import RPM, ExponentialSpinUp
 from hwm_sim.core.steady_state import Window
 
 DURATION, RPM_TEST = 15.0, 610.99
+TREE = Path(__file__).resolve().parents[1]
+# the RK4 run of whatever hwm_sim the child imports: best of argv[1] repeats, and a checksum of it
+CHILD = """
+import json, sys, time
+from hwm_sim.core.config import load_config
+from hwm_sim.core.model import build_model
+from hwm_sim.core.simulator import Simulator
+from hwm_sim.core.spin_profile import RPM, ExponentialSpinUp
+cfg = load_config()
+model = build_model(cfg)
+prof = ExponentialSpinUp(float(sys.argv[2]) * RPM, cfg.drum.spinup_tau_s)
+run = lambda: Simulator(model, prof, cfg.simulation.step_s, cfg.simulation.output_rate_hz).run(float(sys.argv[3]),
+                                                                                           chunk_s=float(sys.argv[3]))
+run()
+best = float("inf")
+for _ in range(int(sys.argv[1])):
+    t0 = time.perf_counter()
+    truth = run()
+    best = min(best, time.perf_counter() - t0)
+print(json.dumps({"seconds": best, "checksum": float(truth.pos.sum() + truth.element_force.sum())}))
+"""
 
 
 def timed(fn, repeat):
@@ -40,10 +67,37 @@ def timed(fn, repeat):
     return best, out
 
 
+def rk4_of(tree: Path, repeat: int) -> dict:
+    """The child's RK4 timing in a fresh process started in ``tree`` (``python -c`` puts the working
+    directory ahead of PYTHONPATH)."""
+    proc = subprocess.run([sys.executable, "-c", CHILD, str(repeat), str(RPM_TEST), str(DURATION)],
+                          env={**os.environ, "PYTHONPATH": str(tree)}, cwd=tree, capture_output=True, text=True)
+    if proc.returncode:
+        raise SystemExit(f"the RK4 run of {tree} failed:\n{proc.stderr}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def side_by_side(baseline: Path, repeat: int) -> None:
+    """This tree's RK4 run against ``baseline``'s, two rounds in alternating order."""
+    trees = [("this tree", TREE), ("baseline", baseline.resolve())]
+    ratios = []
+    for k in range(2):
+        got = {name: rk4_of(tree, repeat) for name, tree in (trees if k == 0 else trees[::-1])}
+        same = "same result to the bit" if got["this tree"]["checksum"] == got["baseline"]["checksum"] else \
+            f"checksums differ: {got['this tree']['checksum']!r} vs {got['baseline']['checksum']!r}"
+        ratios.append(got["this tree"]["seconds"] / got["baseline"]["seconds"])
+        print(f"  RK4 side by side ({'this tree' if k == 0 else 'baseline'} first): this tree "
+              f"{got['this tree']['seconds'] * 1e3:.1f} ms, baseline ({baseline}) "
+              f"{got['baseline']['seconds'] * 1e3:.1f} ms; {same}")
+    print(f"  ratio this tree / baseline: {', '.join(f'{r:.2f}' for r in ratios)}; geometric mean "
+          f"{math.sqrt(ratios[0] * ratios[1]):.2f}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--runs", type=int, default=16)
+    ap.add_argument("--baseline", type=Path, help="another source tree whose RK4 run to time side by side")
     args = ap.parse_args()
 
     cfg = load_config()
@@ -77,6 +131,8 @@ def main() -> int:
     tn, _ = timed(lambda: run_batch(one, jobs, workers=workers), 1)
     print(f"  batch of {args.runs} runs       : 1 thread {args.runs / t1:6.1f} runs/s, {workers} threads "
           f"{args.runs / tn:6.1f} runs/s  (speed-up {t1 / tn:.2f}x)")
+    if args.baseline:
+        side_by_side(args.baseline, args.repeat)
     return 0
 
 

@@ -21,14 +21,16 @@ def build(out_dir: str) -> None:
 
     from hwm_sim.core.aot import EXPORTS, MODULE, SUFFIX
 
-    class ReleaseGil(Flags):
-        """pycc's flags with the GIL released inside the compiled call, as the JIT's
-        ``nogil=True`` does for the integrator and the scans (batches run on a thread pool,
-        :mod:`hwm_sim.core.batch`); pycc has no option for it."""
+    class KernelFlags(Flags):
+        """pycc's flags with the GIL released inside the compiled call and NumPy's error model, as
+        the JIT's ``nogil=True, error_model="numpy"`` give the integrator and the scans (batches
+        run on a thread pool, :mod:`hwm_sim.core.batch`; :mod:`hwm_sim.core.jit` says why the
+        error model); pycc has no option for either."""
 
         def __init__(self, *args, **kwargs) -> None:
             super().__init__(*args, **kwargs)
             self.release_gil = True
+            self.error_model = "numpy"
 
     cc = CC(MODULE)
     cc.output_dir = out_dir
@@ -38,7 +40,7 @@ def build(out_dir: str) -> None:
         # here for the declared types; the kernels it calls are compiled into the module with it
         kernel = getattr(importlib.import_module(export.source), export.name)
         cc.export(export.name, export.signature)(kernel.py_func)
-    with mock.patch.object(compiler, "Flags", ReleaseGil):
+    with mock.patch.object(compiler, "Flags", KernelFlags):
         cc.compile()
 
 

@@ -24,13 +24,13 @@ from hwm_sim.core.layout import (
 )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def smooth_sign(v, v_reg):
     """sgn(V) regularised as tanh(V / v_reg): Coulomb friction without an infinite slope."""
     return math.tanh(v / v_reg)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def tustin_force(v, c0, c1, c2, c3, v_reg, clamped):
     """Damper resistance f(V) in N (same sign as V when dissipative).
 
@@ -46,7 +46,7 @@ def tustin_force(v, c0, c1, c2, c3, v_reg, clamped):
     return f
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def damper_force(v, row):
     """Force of a damper row: passive Tustin or, with a command, a controlled friction level."""
     if row[DAMPER_COMMAND] >= 0.0:

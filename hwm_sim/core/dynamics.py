@@ -56,7 +56,7 @@ from hwm_sim.core.spring_law import spring_tension
 BUSHING_FLOOR_N = 5.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def quat_to_matrix(w, x, y, z):
     """Rotation body -> cabinet as nine scalars (row-major): no array allocated in the hot loop."""
     return (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
@@ -64,7 +64,8 @@ def quat_to_matrix(w, x, y, z):
             2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
 
 
-@njit(cache=True)
+# inlined into each of the integrator's four stages: a call passes 17 arguments, ~10 % of a replay
+@njit(cache=True, inline="always", error_model="numpy")
 def derivatives(y, theta, dtheta, ddtheta, t, body, inertia, inertia_inv, kind, tub_pts, cab_pts, rows,
                 rest_force, dof_mask, dy, element_force, accel):
     """dy/dt at state ``y`` and time ``t`` (drum angle, speed and acceleration at ``t`` given);

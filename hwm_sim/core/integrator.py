@@ -16,7 +16,7 @@ from hwm_sim.core.dynamics import derivatives
 from hwm_sim.core.jit import njit
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def integrate(y0, dt, n_steps, out_every, drum, body, inertia, inertia_inv, kind, tub_pts, cab_pts, rows,
               rest_force, dof_mask, out_state, out_force, out_accel):
     """Advance ``y0`` by ``n_steps`` of ``dt``; every ``out_every`` steps write the state,

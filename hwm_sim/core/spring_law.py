@@ -12,14 +12,14 @@ from hwm_sim.core.jit import njit
 from hwm_sim.core.layout import SPRING_FREE_LENGTH, SPRING_K, SPRING_K3
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def spring_tension(length, row):
     """Tension (N, > 0 pulls the ends together) of a spring row at ``length``."""
     stretch = length - row[SPRING_FREE_LENGTH]
     return row[SPRING_K] * stretch + row[SPRING_K3] * stretch * stretch * stretch
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def spring_energy(length, row):
     """Elastic energy (J) of a spring row at ``length``."""
     stretch = length - row[SPRING_FREE_LENGTH]

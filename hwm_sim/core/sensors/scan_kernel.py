@@ -39,13 +39,13 @@ from hwm_sim.core.layout import (
 )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _measure(value, noise_sigma, noise, resolution):
     noisy = value + noise_sigma * noise
     return np.rint(noisy / resolution) * resolution if resolution > 0 else noisy
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def scan(force, lc_idx, rest_fx, pos, cab_disp, rest_pos, acc, alpha, omega, qx, qy, qz, qw, angle, speed,
          points, gains, sp, hp_zi, hp_started, n_lc, n_lvdt, n_acc, out_lc, out_lvdt, out_acc):
     """Readings of one scan into ``out_lc`` (L,), ``out_lvdt`` (2,), ``out_acc`` (P, 3); returns the
@@ -91,7 +91,7 @@ def scan(force, lc_idx, rest_fx, pos, cab_disp, rest_pos, acc, alpha, omega, qx,
     return (np.floor(angle / res) * res if res > 0 else angle), speed
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def scan_chunk(pick, force, lc_idx, rest_fx, pos, cab_disp, rest_pos, acc, alpha, omega, quat_xyzw, angle,
                speed, points, gains, sp, hp_zi, hp_started, n_lc, n_lvdt, n_acc, out_lc, out_lvdt, out_acc,
                out_angle, out_speed):
