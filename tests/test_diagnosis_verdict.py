@@ -359,7 +359,7 @@ def _second_stage(monkeypatch, polished_chi2: float):
     d.mapper = lambda f, xs: [f(x) for x in xs]
     first = Fit(Spec([], [], {}), np.zeros(0), [(_Effect("a"), {})], 10.0, 20, np.zeros(0))
     polished = Fit(Spec([], [], {}), np.zeros(0), [(_Effect("a polished"), {})], polished_chi2, 20, np.zeros(0))
-    monkeypatch.setattr(d, "_fit", lambda target, spec, base=None, polish=False, alone=False:
+    monkeypatch.setattr(d, "_fit", lambda target, spec, base=None, polish=False, spread=False:
                         polished if polish else first, raising=False)
     monkeypatch.setattr(attribution, "evaluate", lambda replayer, target, parts, workers=1: np.full(4, 2.0))
     monkeypatch.setattr(attribution, "probe_start", lambda replayer, target, spec, eff: spec)

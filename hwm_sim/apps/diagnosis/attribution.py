@@ -595,10 +595,13 @@ class Diagnosis:
         return state
 
     def _fit(self, target: Target, spec: Spec, base: Fit | None = None, polish: bool = False,
-             alone: bool = False) -> Fit:
-        """``alone``: a fit that nothing runs beside, its simulations spread over every worker
-        (inside the mapper's tasks, one each)."""
-        workers = self.workers if alone else 1
+             spread: bool = False) -> Fit:
+        """``spread``: the fit's simulations spread over every worker, for a fit that nothing runs
+        beside or one of the two or three that the mapper runs at once (the polishes, the refits on
+        the training runs): those seldom end together, and one worker each left the last of
+        them on one core for 10-15 s of a 6-run diagnosis.  The many screening fits take one
+        worker each."""
+        workers = self.workers if spread else 1
         if polish:
             return fit(self.replayer, target, spec, workers=workers, max_evaluations=POLISH_EVALUATIONS)
         return fit(self.replayer, target, spec, workers=workers, known_columns=None if base is None else base.jac)
@@ -700,8 +703,8 @@ class Diagnosis:
 
         def again(s):
             spec = Spec(s.fit.spec.effects, s.fit.spec.free, s.fit.values())
-            return self._score(s.effects, self._fit(self.t_fit, spec, polish=True), ref_fit, ref_val, s.p_extra,
-                               ref_jac_val)
+            return self._score(s.effects, self._fit(self.t_fit, spec, polish=True, spread=True), ref_fit, ref_val,
+                               s.p_extra, ref_jac_val)
 
         better = dict(zip([s.effects for s in lead], self.mapper(again, lead)))
         out = [better.get(s.effects, s) for s in scored]
@@ -754,7 +757,7 @@ class Diagnosis:
         self.log(f"{len(self.loaded.runs)} runs: {len(split.fit)} fit, {len(split.validation)} validation, "
                  f"{len(split.test)} test; {len(self.t_fit.keys)} fit features")
         recal_spec = Spec([self.recal], [self.recal.id], {self.recal.id: self.recal.null_params()})
-        recal_fit = self._fit(self.t_fit, recal_spec, alone=True)
+        recal_fit = self._fit(self.t_fit, recal_spec, spread=True)
         recal_val = evaluate(self.replayer, self.t_val, recal_fit.parts)
         recal_jac_val = self._validation_jacobian(recal_fit, recal_val, None)
         gaps = self.val_gaps = BaselineGaps(gap(evaluate(self.replayer, self.t_val, [])), gap(recal_val),
@@ -880,7 +883,7 @@ class Diagnosis:
         if self.split.train == self.split.fit:
             return fits
         specs = [Spec(f.spec.effects, f.spec.free, f.values()) for f in fits]
-        return self.mapper(lambda spec: self._fit(self.t_train, spec, polish=True), specs)
+        return self.mapper(lambda spec: self._fit(self.t_train, spec, polish=True, spread=True), specs)
 
     def _result(self, split, recal_fit, final_fit, ranked, second, selected, ambiguous, second_ambiguous,
                 params, refused, t_start, first_alone: Callable[[], Fit] | None = None,
@@ -1009,7 +1012,7 @@ class Diagnosis:
         first (one more polish of ``best``), or that convergence is credited to the second."""
         first = self.effects[best.name]
         again = self._fit(self.t_fit, Spec(best.fit.spec.effects, best.fit.spec.free, best.fit.values()),
-                          polish=True, alone=True)
+                          polish=True, spread=True)
         base_fit = again if again.chi2 < best.fit.chi2 else best.fit
         base_val = evaluate(self.replayer, self.t_val, base_fit.parts) if base_fit is again else best.r_val
         self.log(f"{best.name} polished once more as the reference: fit-run chi-square {best.fit.chi2:.4g} -> "
