@@ -7,8 +7,9 @@ Prints, for a 15 s spin-up to 610.99 rpm with Model 1:
   and its amplitude error against a converged reference (RK4 at 1/10 of the step);
 * scipy solve_ivp DOP853 on the same equations (rtol 1e-8): wall time, and the ratio;
 * a batch of --runs runs on 1 thread and on every core: runs per second and the speed-up;
-* with ``--baseline TREE`` (e.g. a git worktree of an older commit), the RK4 run of this tree and
-  of that one, each in processes of its own started in its tree, alternating, and the ratio.
+* with ``--baseline TREE`` (e.g. a git worktree of an older commit), the RK4 run and the sensor
+  chain's scans of it (noise off, as the diagnosis replays) of this tree and of that one, each in
+  processes of its own started in its tree, alternating, and the ratios.
 
 ``hwm simulate`` from process start to a written bag is bench/bench_simulate.py.
 """
@@ -36,25 +37,37 @@ from hwm_sim.core.steady_state import Window
 
 DURATION, RPM_TEST = 15.0, 610.99
 TREE = Path(__file__).resolve().parents[1]
-# the RK4 run of whatever hwm_sim the child imports: best of argv[1] repeats, and a checksum of it
+# the RK4 run and the sensor chain's scans of it (noise and quantisation off, as the diagnosis
+# replays), of whatever hwm_sim the child imports: best of argv[1] repeats, and checksums
 CHILD = """
 import json, sys, time
+from threadpoolctl import threadpool_limits
+threadpool_limits(1, user_api="blas")      # as the diagnosis runs them, and a loaded machine's BLAS threads spin
+from hwm_sim.core.assembly import RunPlan, assemble_run
 from hwm_sim.core.config import load_config
 from hwm_sim.core.model import build_model
+from hwm_sim.core.sensors import ideal_sensors
 from hwm_sim.core.simulator import Simulator
 from hwm_sim.core.spin_profile import RPM, ExponentialSpinUp
 cfg = load_config()
 model = build_model(cfg)
 prof = ExponentialSpinUp(float(sys.argv[2]) * RPM, cfg.drum.spinup_tau_s)
-run = lambda: Simulator(model, prof, cfg.simulation.step_s, cfg.simulation.output_rate_hz).run(float(sys.argv[3]),
-                                                                                           chunk_s=float(sys.argv[3]))
-run()
-best = float("inf")
-for _ in range(int(sys.argv[1])):
-    t0 = time.perf_counter()
-    truth = run()
-    best = min(best, time.perf_counter() - t0)
-print(json.dumps({"seconds": best, "checksum": float(truth.pos.sum() + truth.element_force.sum())}))
+duration = float(sys.argv[3])
+run = lambda: Simulator(model, prof, cfg.simulation.step_s, cfg.simulation.output_rate_hz).run(duration,
+                                                                                           chunk_s=duration)
+scans = lambda truth: assemble_run(ideal_sensors(cfg), RunPlan(prof, model=model)).sensors.process(truth)
+def best(fn):
+    fn()
+    out, t = None, float("inf")
+    for _ in range(int(sys.argv[1])):
+        t0 = time.perf_counter()
+        out = fn()
+        t = min(t, time.perf_counter() - t0)
+    return t, out
+t_rk4, truth = best(run)
+t_scan, rig = best(lambda: scans(truth))
+print(json.dumps({"rk4": t_rk4, "scans": t_scan, "checksum": [float(truth.pos.sum() + truth.element_force.sum()),
+                  float(rig.lvdt.sum() + rig.accel.sum() + sum(v.sum() for v in rig.loadcell.values()))]}))
 """
 
 
@@ -68,36 +81,40 @@ def timed(fn, repeat):
 
 
 def rk4_of(tree: Path, repeat: int) -> dict:
-    """The child's RK4 timing in a fresh process started in ``tree`` (``python -c`` puts the working
+    """The child's timings in a fresh process started in ``tree`` (``python -c`` puts the working
     directory ahead of PYTHONPATH)."""
     proc = subprocess.run([sys.executable, "-c", CHILD, str(repeat), str(RPM_TEST), str(DURATION)],
                           env={**os.environ, "PYTHONPATH": str(tree)}, cwd=tree, capture_output=True, text=True)
     if proc.returncode:
-        raise SystemExit(f"the RK4 run of {tree} failed:\n{proc.stderr}")
+        raise SystemExit(f"the timed run of {tree} failed:\n{proc.stderr}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def side_by_side(baseline: Path, repeat: int) -> None:
-    """This tree's RK4 run against ``baseline``'s, two rounds in alternating order."""
+    """This tree's RK4 run and scans against ``baseline``'s, two rounds in alternating order."""
     trees = [("this tree", TREE), ("baseline", baseline.resolve())]
-    ratios = []
+    ratios: dict[str, list[float]] = {"rk4": [], "scans": []}
     for k in range(2):
         got = {name: rk4_of(tree, repeat) for name, tree in (trees if k == 0 else trees[::-1])}
-        same = "same result to the bit" if got["this tree"]["checksum"] == got["baseline"]["checksum"] else \
-            f"checksums differ: {got['this tree']['checksum']!r} vs {got['baseline']['checksum']!r}"
-        ratios.append(got["this tree"]["seconds"] / got["baseline"]["seconds"])
-        print(f"  RK4 side by side ({'this tree' if k == 0 else 'baseline'} first): this tree "
-              f"{got['this tree']['seconds'] * 1e3:.1f} ms, baseline ({baseline}) "
-              f"{got['baseline']['seconds'] * 1e3:.1f} ms; {same}")
-    print(f"  ratio this tree / baseline: {', '.join(f'{r:.2f}' for r in ratios)}; geometric mean "
-          f"{math.sqrt(ratios[0] * ratios[1]):.2f}")
+        ours, theirs = got["this tree"], got["baseline"]
+        same = "same results to the bit" if ours["checksum"] == theirs["checksum"] else \
+            f"checksums differ: {ours['checksum']} vs {theirs['checksum']}"
+        for part in ratios:
+            ratios[part].append(ours[part] / theirs[part])
+        first = "this tree" if k == 0 else "baseline"
+        print(f"  side by side ({first} first): RK4 this tree {ours['rk4'] * 1e3:.1f} ms, baseline "
+              f"{theirs['rk4'] * 1e3:.1f} ms; scans {ours['scans'] * 1e3:.2f} ms, {theirs['scans'] * 1e3:.2f} ms; "
+              f"{same} (baseline {baseline})")
+    for part, r in ratios.items():
+        print(f"  {part} ratio this tree / baseline: {r[0]:.2f}, {r[1]:.2f}; "
+              f"geometric mean {math.sqrt(r[0] * r[1]):.2f}")
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--runs", type=int, default=16)
-    ap.add_argument("--baseline", type=Path, help="another source tree whose RK4 run to time side by side")
+    ap.add_argument("--baseline", type=Path, help="another source tree whose RK4 run and scans to time side by side")
     args = ap.parse_args()
 
     cfg = load_config()

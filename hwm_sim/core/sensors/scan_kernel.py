@@ -45,7 +45,9 @@ def _measure(value, noise_sigma, noise, resolution):
     return np.rint(noisy / resolution) * resolution if resolution > 0 else noisy
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+# inlined where it is called, as the force balance is: passing its 26 arguments cost more than the
+# scan itself (a 15 s run's scans 4.7 -> 1.2 ms, bench/bench_physics.py --baseline)
+@njit(cache=True, nogil=True, inline="always", error_model="numpy")
 def scan(force, lc_idx, rest_fx, pos, cab_disp, rest_pos, acc, alpha, omega, qx, qy, qz, qw, angle, speed,
          points, gains, sp, hp_zi, hp_started, n_lc, n_lvdt, n_acc, out_lc, out_lvdt, out_acc):
     """Readings of one scan into ``out_lc`` (L,), ``out_lvdt`` (2,), ``out_acc`` (P, 3); returns the
