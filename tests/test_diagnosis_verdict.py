@@ -266,17 +266,19 @@ def test_when_the_first_effect_cannot_be_told_from_no_effect_the_next_significan
         return out
     # a (0.1 standard errors off its null) and b (0.2) are refused in turn, c is named
     cands = ranked("a", "b", "weak", "c")
-    sel, _, final, kept, params, refused, tests = d._choose(_fit("recal"), cands, cands)
-    assert kept == sel.effects == ["c"] and final.parts == ["c"] and [q.effect for q in params] == ["c"]
-    assert [q.effect for q in refused] == ["a", "b"] and [t.effect for t in tests] == ["a", "b", "c"]
+    c = d._choose(_fit("recal"), cands, cands)
+    assert c.named == c.selection.effects == ["c"] and c.final_fit.parts == ["c"]
+    assert [q.effect for q in c.params] == ["c"]
+    assert [q.effect for q in c.refused] == ["a", "b"] and [t.effect for t in c.tests] == ["a", "b", "c"]
     assert said.count("the next significant candidate is tried in place of a") == 1
     # the baseline is refitted on the training runs once, not once per candidate tried
     assert refitted == ["recal", "a", "b", "c"]
     # never a candidate that is not significant: with b refused, nothing is named
     cands = ranked("a", "b", "weak")
-    sel, recal, final, kept, params, refused, _ = d._choose(_fit("recal"), cands, cands)
-    assert kept == [] and params == [] and final is recal and [q.effect for q in refused] == ["a", "b"]
-    v = d._result(Split([], [], []), recal, final, cands, [], [], [], [], [], refused, 0.0).verdict
+    c = d._choose(_fit("recal"), cands, cands)
+    assert c.named == [] and c.params == [] and c.final_fit is c.recal_final
+    assert [q.effect for q in c.refused] == ["a", "b"]
+    v = d._result(Split([], [], []), c.recal_final, c.final_fit, cands, [], [], [], [], [], c.refused, 0.0).verdict
     assert v.indistinct == ["a", "b"] and "a, then b won the selection" in v.reason
 
 

@@ -570,6 +570,28 @@ class Selection:
     fits: dict                            # every candidate's and try's fit, by its effects
 
 
+@dataclass
+class Chosen:
+    """What is named of a :class:`Selection` once the null tests have judged it (3c, step 6)."""
+    selection: Selection                  # the last selection made (after refused first effects)
+    recal_final: Fit                      # the baseline refitted on every training run
+    final_fit: Fit                        # the named effects' model so refitted (the baseline: none)
+    named: list[str]                      # the selection's effects that stay named
+    params: list[NamedParam]              # their parameters
+    refused: list[NamedParam]             # the parameters of every effect refused on the way
+    tests: list[NullTest]                 # the named and the refused effects' null tests
+
+    @property
+    def ambiguous(self) -> list[str]:
+        """What the data cannot tell from the first named effect (none when nothing is named)."""
+        return self.selection.ambiguous if self.named else []
+
+    @property
+    def second_ambiguous(self) -> list[str]:
+        """... and from the second, when both stay named."""
+        return self.selection.second_ambiguous if self.named == self.selection.effects else []
+
+
 class Diagnosis:
     """One diagnosis of a loaded data set; :meth:`run` returns a :class:`Result`."""
 
@@ -789,17 +811,13 @@ class Diagnosis:
                      f"{s.fit_gain:.2f} (model form alone up to {s.model_form_gain:.2f}, bar {s.model_form_bar:.2f})"
                      f"{'  significant' if s.significant else ''}{'  (at its null)' if s.at_null else ''}")
         self.val_threshold = self.tolerance.threshold(self.t_val)
-        sel, recal_final, final_fit, selected, params, refused, tests = self._choose(recal_fit, ranked, scored)
-        second, fits = sel.second, sel.fits
-        ambiguous, second_ambiguous = (sel.ambiguous if selected else []), sel.second_ambiguous
-        if selected != sel.effects:
-            second_ambiguous = []
-        first_alone = (lambda first=selected[0]: self._first_alone(fits, first)) if len(selected) == 2 else None
-        return self._result(split, recal_final, final_fit, ranked, second, selected, ambiguous, second_ambiguous,
-                            params, refused, t_start, first_alone, tests)
+        c = self._choose(recal_fit, ranked, scored)
+        fits = c.selection.fits
+        first_alone = (lambda first=c.named[0]: self._first_alone(fits, first)) if len(c.named) == 2 else None
+        return self._result(split, c.recal_final, c.final_fit, ranked, c.selection.second, c.named, c.ambiguous,
+                            c.second_ambiguous, c.params, c.refused, t_start, first_alone, c.tests)
 
-    def _choose(self, recal_fit: Fit, ranked: list[Candidate], scored: list[Candidate]
-                ) -> tuple[Selection, Fit, Fit, list[str], list[NamedParam], list[NamedParam], list[NullTest]]:
+    def _choose(self, recal_fit: Fit, ranked: list[Candidate], scored: list[Candidate]) -> Chosen:
         """The selection, and what :meth:`_named` makes of it: when the data cannot tell the
         first effect's parameters from their null, it is not named, and the next significant
         candidate is tried in its place (the gap benchmark's 50873/1: geometry_error refused,
@@ -814,7 +832,7 @@ class Diagnosis:
             refused, tests = refused + newly_refused, tests + new_tests
             pool = [s for s in pool if s.name != sel.effects[0]] if sel.effects and not kept else []
             if not pool:
-                return sel, recal_final, final_fit, kept, params, refused, tests
+                return Chosen(sel, recal_final, final_fit, kept, params, refused, tests)
             self.log(f"the next significant candidate is tried in place of {sel.effects[0]}")
 
     def _select(self, pool: list[Candidate], ranked: list[Candidate], scored: list[Candidate],
